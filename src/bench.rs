@@ -241,7 +241,6 @@ struct ParetoRow {
 
 fn pareto(quick: bool, out: &std::path::Path) -> Result<ExitCode> {
     use fluid_node::output::chart::{AxisScale, ChartSpec, Series, SeriesStyle, write_line_chart};
-    use fluid_node::run::run_scene;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let (reynolds, ladder): (&[f64], &[f64]) = if quick {
         (&[100.0], &[1.0 / 20.0, 1.0 / 30.0, 1.0 / 40.0])
@@ -273,7 +272,7 @@ fn pareto(quick: bool, out: &std::path::Path) -> Result<ExitCode> {
                     ],
                 )?;
                 let dir = out.join(format!("{label}_re{re}_n{}", (1.0 / dx).round()));
-                let outcome = run_scene(config, &dir, &mut |_| {})?;
+                let outcome = crate::run_in_process(config, &dir)?;
                 let s = outcome.summary;
                 let (max_err, rms_err) = s.ghia.map_or((f64::NAN, f64::NAN), |g| {
                     (
@@ -390,7 +389,6 @@ const DISORDER_LIMIT: f64 = 0.1;
 
 fn stability(quick: bool, out: &std::path::Path) -> Result<ExitCode> {
     use fluid_node::output::grid::{GridCell, write_cell_grid};
-    use fluid_node::run::run_scene;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let reynolds: &[f64] = if quick {
         &[100.0, 1000.0, 2500.0]
@@ -434,7 +432,7 @@ fn stability(quick: bool, out: &std::path::Path) -> Result<ExitCode> {
                     ],
                 )?;
                 let dir = out.join(format!("{label}_{scene}_re{re}"));
-                let s = run_scene(config, &dir, &mut |_| {})?.summary;
+                let s = crate::run_in_process(config, &dir)?.summary;
                 let (status, t_fail, colour) = if s.status.starts_with("blow-up") {
                     ("blow-up", Some(s.t_end), (214, 96, 77))
                 } else if s.status != "ok" {

@@ -1,15 +1,20 @@
-//! `tisph`: run scenes, list them, and benchmark the solver.
+//! `tisph`: run scenes (as co-simulated processes, or in one process), list
+//! them, benchmark the solver, and run one node of a co-simulation.
 
 mod bench;
+mod launcher;
 
 use anyhow::{Context, Result, bail};
-use clap::{Parser, Subcommand};
-use fluid_node::run::{Progress, run_scene};
+use clap::{Parser, Subcommand, ValueEnum};
+use fluid_node::run::{Progress, RunOutcome, run_standalone};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use protocol::config::SceneConfig;
+use protocol::wire::RunId;
+use std::ffi::OsString;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::atomic::AtomicBool;
 
 /// Truly incompressible SPH (SPH particles + FEM pressure) for flow around
 /// moving and undulating bodies.
@@ -32,13 +37,23 @@ enum Command {
         /// Override a config value by its dotted path, e.g. --set resolution.dx=0.01.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
-        /// Run every node in this one process (today every run is in one process:
-        /// the bus between nodes is not built yet).
+        /// Run every node in this one process: the fluid node calls the
+        /// body-node library and writes run.mcap itself (no bus).
         #[arg(long)]
         standalone: bool,
+        /// Run id: the nodes' keys are tisph/<ID>/... (default: scene, pid and time).
+        #[arg(long)]
+        run_id: Option<String>,
         /// No progress bar (errors are still printed).
         #[arg(long)]
         quiet: bool,
+    },
+    /// Run one node of a co-simulation as this process (what `tisph run`
+    /// starts); the arguments are the node's own (`tisph node fluid --help`).
+    Node {
+        kind: NodeKind,
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<OsString>,
     },
     /// List the scenes in configs/, one line each.
     Scenes,
@@ -47,6 +62,17 @@ enum Command {
         #[command(subcommand)]
         what: bench::BenchCommand,
     },
+}
+
+/// A node of the co-simulation.
+#[derive(Clone, Copy, ValueEnum)]
+enum NodeKind {
+    /// The fluid node: SPH + FEM pressure, the clock of the run.
+    Fluid,
+    /// The body node: kinematics of the scene's bodies.
+    Body,
+    /// The recorder: every message of the run into run.mcap.
+    Recorder,
 }
 
 /// The configs/ directory: ./configs if it exists, else the repository's.
@@ -69,16 +95,44 @@ fn scene_path(arg: &str) -> PathBuf {
     if named.is_file() { named } else { path }
 }
 
-fn run(config: &str, out: Option<PathBuf>, set: &[String], quiet: bool) -> Result<ExitCode> {
-    let config = match SceneConfig::load(&scene_path(config), set) {
+/// Runs a scene in this process, never stopped early: the benchmarks' runs.
+pub(crate) fn run_in_process(config: SceneConfig, out: &Path) -> Result<RunOutcome> {
+    let run = RunId::new(&launcher::run_id_for(&config.scene))?;
+    run_standalone(config, out, run, &mut |_| {}, &AtomicBool::new(false))
+}
+
+/// Options of `tisph run`.
+struct RunArgs {
+    config: String,
+    out: Option<PathBuf>,
+    set: Vec<String>,
+    standalone: bool,
+    run_id: Option<String>,
+    quiet: bool,
+}
+
+fn run(args: RunArgs) -> Result<ExitCode> {
+    let scene = scene_path(&args.config);
+    let config = match SceneConfig::load(&scene, &args.set) {
         Ok(c) => c,
         Err(e) => {
             eprintln!("error: {e}");
             return Ok(ExitCode::from(2));
         }
     };
-    let out = out.unwrap_or_else(|| Path::new("out").join(&config.scene));
-    let bar = if quiet {
+    let run_id = args
+        .run_id
+        .clone()
+        .unwrap_or_else(|| launcher::run_id_for(&config.scene));
+    if let Err(e) = RunId::new(&run_id) {
+        eprintln!("error: --run-id: {e}");
+        return Ok(ExitCode::from(2));
+    }
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| Path::new("out").join(&config.scene));
+    let bar = if args.quiet {
         ProgressBar::hidden()
     } else {
         let bar = ProgressBar::with_draw_target(Some(1000), ProgressDrawTarget::stderr());
@@ -93,44 +147,87 @@ fn run(config: &str, out: Option<PathBuf>, set: &[String], quiet: bool) -> Resul
         bar.set_prefix(config.scene.clone());
         bar
     };
-    let mut on_progress = |p: &Progress| {
-        bar.set_position((1000.0 * p.time / p.end).round() as u64);
-        bar.set_message(format!(
-            "t = {:.3}/{:.3}, step {}, {:.0} steps/s",
-            p.time,
-            p.end,
-            p.steps,
-            p.steps as f64 / p.elapsed.max(1e-9)
-        ));
-    };
-    let outcome = run_scene(config, &out, &mut on_progress)?;
-    bar.finish_and_clear();
-    let s = &outcome.summary;
-    if !quiet {
-        eprintln!(
-            "{}: {} {} steps to t = {:.4} in {:.1} s wall ({:.1} CPU-s), {:.3e} particle-steps/s",
-            s.scene,
-            s.scheme,
-            s.steps,
-            s.t_end,
-            s.wall_seconds,
-            s.cpu_seconds,
-            s.particle_steps_per_second
-        );
-        if let Some(g) = &s.ghia {
-            eprintln!(
-                "Ghia error: u max {:.4} rms {:.4}, v max {:.4} rms {:.4}",
-                g.u_max, g.u_rms, g.v_max, g.v_rms
-            );
+    // The first Ctrl-C stops the run cleanly (outputs and log written), a second ends tisph.
+    let stop = protocol::node::stop_on_signals().context("handling SIGINT and SIGTERM")?;
+    let ok = if args.standalone {
+        let mut on_progress = |p: &Progress| {
+            bar.set_position((1000.0 * p.time / p.end).round() as u64);
+            bar.set_message(format!(
+                "t = {:.3}/{:.3}, step {}, {:.0} steps/s",
+                p.time,
+                p.end,
+                p.steps,
+                p.steps as f64 / p.elapsed.max(1e-9)
+            ));
+        };
+        let outcome = run_standalone(
+            config.clone(),
+            &out,
+            RunId::new(&run_id)?,
+            &mut on_progress,
+            &stop,
+        )?;
+        bar.finish_and_clear();
+        if !outcome.ok {
+            eprintln!("error: {}: {}", config.scene, outcome.summary.status);
         }
-        eprintln!("outputs in {}", out.display());
-    }
-    if outcome.ok {
-        Ok(ExitCode::SUCCESS)
+        outcome.ok
     } else {
-        eprintln!("error: {}: {}", s.scene, s.status);
-        Ok(ExitCode::from(1))
+        launcher::Launch {
+            scene: &scene,
+            config: &config,
+            set: &args.set,
+            out: &out,
+            run_id,
+            bar: &bar,
+            quiet: args.quiet,
+        }
+        .run(&stop)?
+    };
+    if !args.quiet {
+        report(&out);
     }
+    Ok(if ok {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}
+
+/// The one-paragraph result of a run, from its summary.json.
+fn report(out: &Path) {
+    let path = out.join("summary.json");
+    let Ok(text) = std::fs::read_to_string(&path) else {
+        eprintln!("no summary was written ({} is missing)", path.display());
+        return;
+    };
+    let Ok(s) = serde_json::from_str::<serde_json::Value>(&text) else {
+        eprintln!("{} is not valid JSON", path.display());
+        return;
+    };
+    let f = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
+    eprintln!(
+        "{}: {} {} steps to t = {:.4} in {:.1} s wall ({:.1} CPU-s), {:.3e} particle-steps/s, status {}",
+        s["scene"].as_str().unwrap_or("?"),
+        s["scheme"].as_str().unwrap_or("?"),
+        s["steps"],
+        f(&s["t_end"]),
+        f(&s["wall_seconds"]),
+        f(&s["cpu_seconds"]),
+        f(&s["particle_steps_per_second"]),
+        s["status"]
+    );
+    let g = &s["ghia"];
+    if g.is_object() {
+        eprintln!(
+            "Ghia error: u max {:.4} rms {:.4}, v max {:.4} rms {:.4}",
+            f(&g["u_max"]),
+            f(&g["u_rms"]),
+            f(&g["v_max"]),
+            f(&g["v_rms"])
+        );
+    }
+    eprintln!("outputs in {}", out.display());
 }
 
 fn scenes() -> Result<ExitCode> {
@@ -167,9 +264,30 @@ fn main() -> ExitCode {
             config,
             out,
             set,
-            standalone: _,
+            standalone,
+            run_id,
             quiet,
-        } => run(&config, out, &set, quiet),
+        } => run(RunArgs {
+            config,
+            out,
+            set,
+            standalone,
+            run_id,
+            quiet,
+        }),
+        Command::Node { kind, args } => {
+            let mut argv = vec![OsString::from(match kind {
+                NodeKind::Fluid => "fluid-node",
+                NodeKind::Body => "body-node",
+                NodeKind::Recorder => "recorder",
+            })];
+            argv.extend(args);
+            return match kind {
+                NodeKind::Fluid => fluid_node::node::main(argv),
+                NodeKind::Body => body_node::node::main(argv),
+                NodeKind::Recorder => recorder::node::main(argv),
+            };
+        }
         Command::Scenes => scenes(),
         Command::Bench { what } => bench::run(what),
     };

@@ -22,6 +22,7 @@ use crate::sampling::{
 };
 use crate::section::{Profile, UpperSide};
 use protocol::bodies::{BodyConfig, Motion, Shape};
+use protocol::wire::BodyStateMsg;
 use std::path::Path;
 
 /// Outline of a body in its rest frame.
@@ -111,6 +112,41 @@ pub struct BodyState {
     pub normals: Vec<[f64; 2]>,
     /// Outline samples for the force integrals.
     pub surface: SurfaceSamples,
+}
+
+impl BodyState {
+    /// The wire form of this state for body `name`, whose particles stand for `volumes`.
+    pub fn to_message(&self, name: &str, volumes: &[f64]) -> BodyStateMsg {
+        BodyStateMsg {
+            name: name.to_string(),
+            positions: self.positions.clone(),
+            velocities: self.velocities.clone(),
+            normals: self.normals.clone(),
+            surface_positions: self.surface.positions.clone(),
+            surface_normals: self.surface.normals.clone(),
+            surface_weights: self.surface.weights.clone(),
+            surface_velocities: self.surface.velocities.clone(),
+            volumes: volumes.to_vec(),
+        }
+    }
+
+    /// The state a wire message gives at `time`, and its particle volumes.
+    /// Every value is taken bit for bit; the fluid node checks the counts.
+    pub fn from_message(message: BodyStateMsg, time: f64) -> (Self, Vec<f64>) {
+        let state = Self {
+            time,
+            positions: message.positions,
+            velocities: message.velocities,
+            normals: message.normals,
+            surface: SurfaceSamples {
+                positions: message.surface_positions,
+                normals: message.surface_normals,
+                weights: message.surface_weights,
+                velocities: message.surface_velocities,
+            },
+        };
+        (state, message.volumes)
+    }
 }
 
 /// A body sampled at the fluid's particle spacing: boundary particles filling

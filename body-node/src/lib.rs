@@ -32,6 +32,8 @@ mod data;
 mod error;
 mod midline;
 mod naca;
+#[cfg(feature = "bus")]
+pub mod node;
 mod sampling;
 mod section;
 

@@ -4,22 +4,9 @@
 //! and the force, torque and power the fluid exerts on each body.
 
 use body_node::BodyState;
-use serde::Serialize;
 
-/// Force of the fluid on one body at one time (SI units of the scene).
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
-pub struct BodyForce {
-    /// Body name.
-    pub body: String,
-    /// Force, x.
-    pub fx: f64,
-    /// Force, y.
-    pub fy: f64,
-    /// Torque about the body's centroid (counter-clockwise positive).
-    pub torque: f64,
-    /// Power the body spends on the fluid, −∮ (σ·n)·u_body ds.
-    pub power: f64,
-}
+/// Force, torque and power of the fluid on one body, as on the wire.
+pub use protocol::wire::BodyForce;
 
 /// The bodies of a scene at the current time, with their particle id ranges.
 #[derive(Debug, Clone, Default)]

@@ -7,8 +7,11 @@ pub mod bodies;
 pub mod fem;
 pub mod fem_internal;
 pub mod kernel;
+pub mod link;
 pub mod mls;
 pub mod neighbours;
+#[cfg(feature = "bus")]
+pub mod node;
 pub mod operators;
 pub mod output;
 pub mod particles;

@@ -4,6 +4,7 @@
 //! computed, with the failure in `summary.json`'s `status`.
 
 use crate::bodies::BodyForce;
+use crate::link::{CouplingStats, Link, LocalLink, order_states};
 use crate::output::centerlines::{write_centerline_chart, write_centerlines_csv};
 use crate::output::chart::{AxisScale, ChartSpec, Series, SeriesStyle, write_line_chart};
 use crate::output::fields::write_field_pngs;
@@ -17,10 +18,14 @@ use crate::sampling::VelocitySampler;
 use crate::simulation::Simulation;
 use crate::timing::PhaseTimes;
 use anyhow::{Context, Result};
-use body_node::{Body, BodyState};
 use protocol::config::SceneConfig;
+use protocol::wire::{
+    Diagnostics, Forces, Header, KIND_BODY, KIND_FLUID, KIND_WALL, ParticleFrame, RunId,
+    STATUS_FINISHED, STATUS_RUNNING, StepRequest,
+};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 /// Progress of a running scene, for a progress bar.
@@ -79,6 +84,9 @@ pub struct Summary {
     pub sound_speed: Option<f64>,
     /// Seconds per phase of the step, summed over the run.
     pub timing: PhaseTimes,
+    /// What the coupling with the bodies and the log cost and saw.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub coupling: Option<CouplingStats>,
     pub outputs: Vec<String>,
 }
 
@@ -149,41 +157,53 @@ pub fn cpu_seconds() -> f64 {
     t(usage.ru_utime) + t(usage.ru_stime)
 }
 
-/// Runs a scene into `out_dir`, reporting progress about every `progress_every` seconds.
+/// Runs a scene into `out_dir` through `link` (standalone or over the bus),
+/// reporting progress about every 0.2 s, until its end time, a failure, or
+/// `stop` is raised (a signal). Every failure after the start still writes
+/// every output and ends the log with the failure as the final status.
 pub fn run_scene(
     config: SceneConfig,
     out_dir: &Path,
+    link: &mut dyn Link,
     progress: &mut dyn FnMut(&Progress),
+    stop: &AtomicBool,
 ) -> Result<RunOutcome> {
     std::fs::create_dir_all(out_dir)
         .with_context(|| format!("creating output directory {}", out_dir.display()))?;
     let wall = Instant::now();
     let cpu0 = cpu_seconds();
-    let data = data_dir()?;
-    let bodies = config
-        .bodies
-        .iter()
-        .map(|b| Body::new(b, config.resolution.dx, &data))
-        .collect::<Result<Vec<_>, _>>()
-        .context("sampling the bodies")?;
-    let initial = bodies.iter().map(|b| b.state(0.0)).collect();
-    let volumes = bodies
-        .iter()
-        .map(|b| b.particle_volumes().to_vec())
-        .collect();
-    let mut sim = Simulation::with_bodies(config.clone(), initial, volumes)
-        .context("setting up the scene")?;
-    // Standalone: the fluid node computes the body kinematics through the body-node library.
-    let mut provider =
-        |_step: u64, t: f64, _forces: &[BodyForce]| -> Result<Vec<BodyState>, String> {
-            Ok(bodies.iter().map(|b| b.state(t)).collect())
-        };
+    let run = link.run_id().clone();
+    let mut sim = match start(&config, link) {
+        Ok(sim) => sim,
+        Err(e) => {
+            // Nothing computed yet; end the log with the reason.
+            let status = format!("{e:#}");
+            let _ = link.diagnostics(&Diagnostics {
+                header: Header::new(&run, 0, 0.0),
+                dt: 0.0,
+                max_speed: f64::NAN,
+                kinetic_energy: f64::NAN,
+                penetrations: 0,
+                divergence_rms: f64::NAN,
+                status: status.clone(),
+            });
+            let _ = link.finish();
+            return Err(e);
+        }
+    };
+    let has_bodies = !config.bodies.is_empty();
     let mut force_rows = String::from("t,body,fx,fy,torque,power\n");
-    let mut force_series: Vec<Vec<(f64, f64)>> = vec![Vec::new(); 2 * bodies.len()];
+    let mut force_series: Vec<Vec<(f64, f64)>> = vec![Vec::new(); 2 * config.bodies.len()];
     let end = config.time.end;
     let mut outputs: Vec<PathBuf> = Vec::new();
     let mut vtk = (config.output.vtk_interval > 0.0).then(|| VtkSeries::new(out_dir, "particles"));
     let mut next_vtk = 0.0;
+    let frame_interval = if config.output.frames > 0 {
+        end / config.output.frames as f64
+    } else {
+        f64::INFINITY
+    };
+    let mut next_frame = 0.0;
     let mut snapshots: Vec<f64> = config.output.snapshot_times.clone();
     snapshots.sort_by(f64::total_cmp);
     let mut next_snapshot = 0;
@@ -200,7 +220,21 @@ pub fn run_scene(
         outputs.push(write_vtk_frame(&mut sim, series)?);
         next_vtk += config.output.vtk_interval;
     }
+    let mut last_dt = 0.0;
     while sim.time < end - 1e-12 * end {
+        if stop.load(Ordering::SeqCst) {
+            status = format!("stopped by a signal at t = {:.6}", sim.time);
+            break;
+        }
+        if sim.time >= next_frame - 1e-12 {
+            if let Err(e) = link.frame(&particle_frame(&mut sim, &run)) {
+                status = e.to_string();
+                break;
+            }
+            while next_frame <= sim.time + 1e-12 {
+                next_frame += frame_interval;
+            }
+        }
         // Stop exactly at the next snapshot, VTK frame or the end.
         let mut t_limit = end;
         if let Some(&t) = snapshots.get(next_snapshot) {
@@ -209,6 +243,19 @@ pub fn run_scene(
         if vtk.is_some() {
             t_limit = t_limit.min(next_vtk);
         }
+        let t_now = sim.time;
+        let mut provider = |steps: u64, next_time: f64, forces: &[BodyForce]| {
+            let request = StepRequest {
+                header: Header::new(&run, steps + 1, t_now),
+                dt: next_time - t_now,
+                next_time,
+                forces: forces.to_vec(),
+            };
+            let received = link.exchange(&request).map_err(|e| e.to_string())?;
+            order_states(&config, received, next_time)
+                .map(|(states, _)| states)
+                .map_err(|e| e.to_string())
+        };
         let report = match sim.step_with_bodies(t_limit, &mut provider) {
             Ok(r) => r,
             Err(e) => {
@@ -216,19 +263,44 @@ pub fn run_scene(
                 break;
             }
         };
-        for (b, f) in sim.body_forces.iter().enumerate() {
-            force_rows.push_str(&format!(
-                "{:?},{},{:?},{:?},{:?},{:?}\n",
-                sim.time, f.body, f.fx, f.fy, f.torque, f.power
-            ));
-            force_series[2 * b].push((sim.time, f.fx));
-            force_series[2 * b + 1].push((sim.time, f.fy));
+        last_dt = report.dt;
+        let header = Header::new(&run, sim.steps, sim.time);
+        if has_bodies {
+            for (b, f) in sim.body_forces.iter().enumerate() {
+                force_rows.push_str(&format!(
+                    "{:?},{},{:?},{:?},{:?},{:?}\n",
+                    sim.time, f.body, f.fx, f.fy, f.torque, f.power
+                ));
+                force_series[2 * b].push((sim.time, f.fx));
+                force_series[2 * b + 1].push((sim.time, f.fy));
+            }
+            let forces = Forces {
+                header: header.clone(),
+                forces: sim.body_forces.clone(),
+            };
+            if let Err(e) = link.forces(&forces) {
+                status = e.to_string();
+                break;
+            }
+        }
+        let diagnostics = Diagnostics {
+            header,
+            dt: report.dt,
+            max_speed: report.max_speed,
+            kinetic_energy: sim.kinetic_energy(),
+            penetrations: sim.last_penetrations as u64,
+            divergence_rms: f64::NAN,
+            status: STATUS_RUNNING.to_string(),
+        };
+        if let Err(e) = link.diagnostics(&diagnostics) {
+            status = e.to_string();
+            break;
         }
         dt_min = dt_min.min(report.dt);
         dt_max = dt_max.max(report.dt);
         dt_sum += report.dt;
         if sim.time >= next_history - 1e-12 {
-            history.push((sim.time, sim.kinetic_energy()));
+            history.push((sim.time, diagnostics.kinetic_energy));
             relative_rate = energy_trend(&history, config.time.steady_window);
             if relative_rate < tolerance {
                 steady_since.get_or_insert(sim.time);
@@ -297,7 +369,7 @@ pub fn run_scene(
         &[Series::new("E", history.clone(), SeriesStyle::Line)],
     )?;
     outputs.extend([ke_png, ke_csv]);
-    if !bodies.is_empty() {
+    if has_bodies {
         let csv = out_dir.join("forces.csv");
         std::fs::write(&csv, &force_rows).with_context(|| format!("writing {}", csv.display()))?;
         let series: Vec<Series> = sim
@@ -352,6 +424,43 @@ pub fn run_scene(
     };
     let disorder = if finite { sim.disorder() } else { f64::NAN };
     sim.timing.diagnostics += started.elapsed().as_secs_f64();
+
+    // The last frame and the final status end the log.
+    let mut link_failure = None;
+    if config.output.frames > 0
+        && let Err(e) = link.frame(&particle_frame(&mut sim, &run))
+    {
+        link_failure = Some(e.to_string());
+    }
+    let final_status = if status == "ok" {
+        STATUS_FINISHED.to_string()
+    } else {
+        status.clone()
+    };
+    let last = Diagnostics {
+        header: Header::new(&run, sim.steps, sim.time),
+        dt: last_dt,
+        max_speed: sim.max_speed(),
+        kinetic_energy: sim.kinetic_energy(),
+        penetrations: sim.penetrations() as u64,
+        divergence_rms: div_rms,
+        status: final_status,
+    };
+    if let Err(e) = link.diagnostics(&last) {
+        link_failure.get_or_insert(e.to_string());
+    }
+    let coupling = match link.finish() {
+        Ok(stats) => Some(stats),
+        Err(e) => {
+            link_failure.get_or_insert(e.to_string());
+            None
+        }
+    };
+    if let Some(failure) = link_failure
+        && status == "ok"
+    {
+        status = failure;
+    }
     let u_over_l = sim.velocity_scale() / config.fluid.length_scale;
     let steady_reached = steady_since.is_some();
     let fluid = sim.fluid_count();
@@ -405,6 +514,7 @@ pub fn run_scene(
         pressure: sim.pressure_stats(),
         sound_speed: sim.sound_speed(),
         timing: sim.timing.clone(),
+        coupling,
         outputs: outputs
             .iter()
             .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
@@ -415,6 +525,53 @@ pub fn run_scene(
         .with_context(|| format!("writing {}", path.display()))?;
     let ok = summary.status == "ok";
     Ok(RunOutcome { summary, ok })
+}
+
+/// The simulation at t = 0: the body states of step 0 come through the link.
+fn start(config: &SceneConfig, link: &mut dyn Link) -> Result<Simulation> {
+    let (initial, volumes) = if config.bodies.is_empty() {
+        (Vec::new(), Vec::new())
+    } else {
+        let run = link.run_id().clone();
+        let request = StepRequest {
+            header: Header::new(&run, 0, 0.0),
+            dt: 0.0,
+            next_time: 0.0,
+            forces: config
+                .bodies
+                .iter()
+                .map(|b| BodyForce {
+                    body: b.name.clone(),
+                    ..BodyForce::default()
+                })
+                .collect(),
+        };
+        let received = link
+            .exchange(&request)
+            .context("getting the initial body states")?;
+        order_states(config, received, 0.0).context("the initial body states")?
+    };
+    Simulation::with_bodies(config.clone(), initial, volumes).context("setting up the scene")
+}
+
+/// Every particle, in id order, as a wire frame.
+fn particle_frame(sim: &mut Simulation, run: &RunId) -> ParticleFrame {
+    let p = &sim.particles;
+    let order = p.id_order();
+    ParticleFrame {
+        header: Header::new(run, sim.steps, sim.time),
+        positions: order.iter().map(|&i| p.pos[i]).collect(),
+        velocities: order.iter().map(|&i| p.vel[i]).collect(),
+        pressure: order.iter().map(|&i| p.p[i]).collect(),
+        kind: order
+            .iter()
+            .map(|&i| match p.kind[i] {
+                Kind::Fluid => KIND_FLUID,
+                Kind::Body => KIND_BODY,
+                Kind::Wall | Kind::Obstacle => KIND_WALL,
+            })
+            .collect(),
+    }
 }
 
 /// |dE/dt| / mean E from a least-squares line through the kinetic-energy
@@ -626,4 +783,19 @@ fn cavity_outputs(sim: &mut Simulation, out_dir: &Path) -> Result<CavityOutputs>
         primary_vortex,
         centres,
     })
+}
+
+/// Runs a scene in this process (bodies from the body-node library, the log
+/// written here) under run id `run`, until its end or until `stop` is raised.
+pub fn run_standalone(
+    config: SceneConfig,
+    out_dir: &Path,
+    run: RunId,
+    progress: &mut dyn FnMut(&Progress),
+    stop: &AtomicBool,
+) -> Result<RunOutcome> {
+    std::fs::create_dir_all(out_dir)
+        .with_context(|| format!("creating output directory {}", out_dir.display()))?;
+    let mut link = LocalLink::new(&config, run, out_dir)?;
+    run_scene(config, out_dir, &mut link, progress, stop)
 }

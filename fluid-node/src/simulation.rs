@@ -88,6 +88,8 @@ pub struct Simulation {
     pub renorm_fallbacks: u64,
     /// Largest number of fluid particles found inside a wall, obstacle or body after any step.
     pub max_penetrations: usize,
+    /// Fluid particles inside a wall, obstacle or body after the last step.
+    pub last_penetrations: usize,
     /// The moving bodies at the current time.
     pub bodies: BodySet,
     /// Force of the fluid on each body, from the last completed step.
@@ -210,6 +212,7 @@ impl Simulation {
             wall_reflections: 0,
             renorm_fallbacks: 0,
             max_penetrations: 0,
+            last_penetrations: 0,
             bodies,
             body_forces,
             integrator,
@@ -284,8 +287,8 @@ impl Simulation {
             Integrator::Projection(_) => self.projection_step(t_limit, bodies)?,
         };
         self.steps += 1;
-        let penetrations = self.penetrations();
-        self.max_penetrations = self.max_penetrations.max(penetrations);
+        self.last_penetrations = self.penetrations();
+        self.max_penetrations = self.max_penetrations.max(self.last_penetrations);
         let limit = 10.0 * self.velocity_scale();
         if !report.max_speed.is_finite() || report.max_speed > limit {
             return Err(SimError::BlowUp {

@@ -62,6 +62,22 @@ pub struct BusConfig {
     /// taken from the working directory.
     #[serde(default)]
     pub zenoh_config: Option<PathBuf>,
+    /// Seconds a node waits for the message it needs next (a body state, a
+    /// step request) before it stops the run, naming the silent peer. A peer
+    /// that dies is noticed sooner, when its liveliness token disappears.
+    #[serde(default = "default_peer_timeout")]
+    pub peer_timeout: f64,
+    /// Seconds a node waits at the start for the peers it needs to appear.
+    #[serde(default = "default_startup_timeout")]
+    pub startup_timeout: f64,
+}
+
+fn default_peer_timeout() -> f64 {
+    10.0
+}
+
+fn default_startup_timeout() -> f64 {
+    30.0
 }
 
 fn default_endpoints() -> Vec<String> {
@@ -81,6 +97,8 @@ impl Default for BusConfig {
             member_listen: default_member_listen(),
             multicast_scouting: false,
             zenoh_config: None,
+            peer_timeout: default_peer_timeout(),
+            startup_timeout: default_startup_timeout(),
         }
     }
 }
@@ -134,6 +152,17 @@ impl BusConfig {
     /// Checks what serde cannot: endpoint syntax, and no key that `zenoh_config` would silently override.
     pub fn check(&self) -> Result<(), BusConfigError> {
         let bad = |key, message: String| Err(BusConfigError { key, message });
+        for (key, seconds) in [
+            ("peer_timeout", self.peer_timeout),
+            ("startup_timeout", self.startup_timeout),
+        ] {
+            if !(seconds.is_finite() && seconds > 0.0) {
+                return bad(
+                    key,
+                    format!("must be a positive number of seconds, got {seconds}"),
+                );
+            }
+        }
         if self.zenoh_config.is_some() {
             let defaults = BusConfig::default();
             let overridden = [
@@ -199,8 +228,17 @@ impl BusConfig {
     }
 }
 
+/// Wall-clock time in nanoseconds since the Unix epoch: the log time of a message received now.
+pub fn now_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
+}
+
 #[cfg(feature = "bus")]
-pub use session::{BusError, announce, open_session, zenoh_config};
+pub use session::{
+    BusError, BusEvent, EventStream, announce, await_nodes, open_session, zenoh_config,
+};
 
 #[cfg(feature = "bus")]
 mod session {
@@ -225,6 +263,10 @@ mod session {
         Open { setup: String, message: String },
         #[error("cannot declare liveliness token {key}: {message}")]
         Liveliness { key: String, message: String },
+        #[error("cannot subscribe to {key}: {message}")]
+        Subscribe { key: String, message: String },
+        #[error("node(s) {nodes} did not come up within {seconds:.1} s (bus.startup_timeout)")]
+        NotUp { nodes: String, seconds: f64 },
     }
 
     /// The zenoh configuration of a node of `role`: the `zenoh_config` file
@@ -281,6 +323,135 @@ mod session {
             setup,
             message: e.to_string(),
         })
+    }
+
+    /// A sample off the bus, stamped with [`super::now_ns`] when it arrived.
+    #[derive(Debug, Clone, PartialEq, Eq)]
+    pub enum BusEvent {
+        /// A payload put on `key`.
+        Sample {
+            key: String,
+            payload: Vec<u8>,
+            received: u64,
+        },
+        /// The liveliness token `key` appeared (`alive`) or disappeared.
+        Liveliness {
+            key: String,
+            alive: bool,
+            received: u64,
+        },
+    }
+
+    /// Samples of some keys and liveliness tokens, in arrival order, on one
+    /// channel: a node waits on one queue for a message or a peer's death.
+    pub struct EventStream {
+        /// The events; bounded, so a slow consumer holds the publishers back
+        /// (with congestion control `Block`) rather than losing messages.
+        pub events: std::sync::mpsc::Receiver<BusEvent>,
+        _subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
+    }
+
+    impl EventStream {
+        /// Subscribes to `keys` and to the liveliness tokens matching
+        /// `liveliness` (those alive already included); from here on nothing
+        /// put on them is missed. `capacity` events wait at most.
+        pub fn subscribe(
+            session: &zenoh::Session,
+            keys: &[String],
+            liveliness: Option<&str>,
+            capacity: usize,
+        ) -> Result<Self, BusError> {
+            use zenoh::sample::SampleKind;
+            let (sender, events) = std::sync::mpsc::sync_channel(capacity);
+            let mut subscribers = Vec::new();
+            for key in keys {
+                let sender = sender.clone();
+                let subscriber = session
+                    .declare_subscriber(key.as_str())
+                    .callback(move |sample| {
+                        // The receiver is gone only once the node stopped listening.
+                        let _ = sender.send(BusEvent::Sample {
+                            key: sample.key_expr().as_str().to_string(),
+                            payload: sample.payload().to_bytes().into_owned(),
+                            received: super::now_ns(),
+                        });
+                    })
+                    .wait()
+                    .map_err(|e| BusError::Subscribe {
+                        key: key.clone(),
+                        message: e.to_string(),
+                    })?;
+                subscribers.push(subscriber);
+            }
+            if let Some(key) = liveliness {
+                let subscriber = session
+                    .liveliness()
+                    .declare_subscriber(key)
+                    .history(true)
+                    .callback(move |sample| {
+                        let _ = sender.send(BusEvent::Liveliness {
+                            key: sample.key_expr().as_str().to_string(),
+                            alive: sample.kind() == SampleKind::Put,
+                            received: super::now_ns(),
+                        });
+                    })
+                    .wait()
+                    .map_err(|e| BusError::Subscribe {
+                        key: format!("liveliness {key}"),
+                        message: e.to_string(),
+                    })?;
+                subscribers.push(subscriber);
+            }
+            Ok(Self {
+                events,
+                _subscribers: subscribers,
+            })
+        }
+    }
+
+    /// Waits up to `limit` until the liveliness token of every node of
+    /// `nodes` in `run` is up.
+    pub fn await_nodes(
+        session: &zenoh::Session,
+        run: &RunId,
+        nodes: &[NodeName],
+        limit: std::time::Duration,
+    ) -> Result<(), BusError> {
+        if nodes.is_empty() {
+            return Ok(());
+        }
+        let stream = EventStream::subscribe(session, &[], Some(&keys::all_liveliness(run)), 64)?;
+        let started = std::time::Instant::now();
+        let mut alive = std::collections::BTreeSet::new();
+        while nodes.iter().any(|n| !alive.contains(n.as_str())) {
+            match stream
+                .events
+                .recv_timeout(limit.saturating_sub(started.elapsed()))
+            {
+                Ok(BusEvent::Liveliness { key, alive: up, .. }) => {
+                    if let Some(n) = keys::liveliness_node(run, &key) {
+                        if up {
+                            alive.insert(n.to_string());
+                        } else {
+                            alive.remove(n.as_str());
+                        }
+                    }
+                }
+                Ok(BusEvent::Sample { .. }) => {}
+                Err(_) => {
+                    let missing: Vec<&str> = nodes
+                        .iter()
+                        .map(NodeName::as_str)
+                        .filter(|n| !alive.contains(*n))
+                        .collect();
+                    return Err(BusError::NotUp {
+                        nodes: missing.join(", "),
+                        seconds: limit.as_secs_f64(),
+                    });
+                }
+            }
+        }
+        Ok(())
     }
 
     /// Declares `node`'s liveliness token in `run`: it disappears for every

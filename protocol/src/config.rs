@@ -400,6 +400,11 @@ pub struct OutputConfig {
     /// Points on each centreline profile (cavity scenes).
     #[serde(default = "default_centerline_points")]
     pub centerline_points: usize,
+    /// Particle frames in `run.mcap`, evenly spaced over the run (a frame at
+    /// the first step at or after each k · time.end / frames, and one at the
+    /// end); 0 = none. Frames never shorten a step.
+    #[serde(default = "default_frames")]
+    pub frames: usize,
 }
 
 impl Default for OutputConfig {
@@ -410,10 +415,14 @@ impl Default for OutputConfig {
             vtk_interval: 0.0,
             history_interval: default_history_interval(),
             centerline_points: default_centerline_points(),
+            frames: default_frames(),
         }
     }
 }
 
+fn default_frames() -> usize {
+    50
+}
 fn yes() -> bool {
     true
 }

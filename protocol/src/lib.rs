@@ -6,6 +6,9 @@
 pub mod bodies;
 pub mod bus;
 pub mod config;
+pub mod data;
+#[cfg(feature = "bus")]
+pub mod node;
 pub mod wire;
 
 /// The zenoh crate the session helper is built on, for node binaries.

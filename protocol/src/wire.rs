@@ -62,8 +62,8 @@ impl Header {
     }
 }
 
-/// Force and power of the fluid on one body.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// Force and power of the fluid on one body (SI units of the scene).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BodyForce {
     /// Body name, as in the scene.
@@ -72,23 +72,29 @@ pub struct BodyForce {
     pub fx: f64,
     /// Force on the body, y component.
     pub fy: f64,
-    /// Torque about the body's reference point.
+    /// Torque about the centroid of the body's particles (counter-clockwise positive).
     pub torque: f64,
     /// Power the body spends on the fluid, P = −∮ (σ·n)·u_body ds.
     pub power: f64,
 }
 
-/// Fluid → bodies: advance to `next_time`; here are the forces at t_n.
+/// Fluid → bodies: the body states of step n, please.
+///
+/// Step n (n ≥ 1) takes the fluid from t_{n−1} to t_n = t_{n−1} + Δt: its
+/// request is sent at `header.time` = t_{n−1}, carries the forces at that time,
+/// and asks for the states at `next_time` = t_n. Step 0 is the start: `dt` = 0,
+/// `next_time` = `header.time` = 0, zero forces, and it asks for the states
+/// at t = 0 (with their particle volumes, which fix the particle masses).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StepRequest {
-    /// Step n and its time t_n.
+    /// Step n, and the fluid's time now, t_{n−1} (0 for step 0).
     pub header: Header,
-    /// Time step Δt of step n.
+    /// Δt = t_n − t_{n−1} (0 for step 0).
     pub dt: f64,
-    /// t_{n+1} = t_n + Δt: the time the body states must be given at.
+    /// t_n: the time the body states must be given at.
     pub next_time: f64,
-    /// Forces on the bodies at t_n, so a controller can close the loop.
+    /// Forces on the bodies at `header.time`, so a controller can close the loop.
     pub forces: Vec<BodyForce>,
 }
 
@@ -112,13 +118,16 @@ pub struct BodyStateMsg {
     pub surface_weights: Vec<f64>,
     /// Body velocity at the surface points.
     pub surface_velocities: Vec<[f64; 2]>,
+    /// Area each body particle stands for (its mass is ρ0 times it); constant
+    /// in time, read by the fluid node from the states of step 0.
+    pub volumes: Vec<f64>,
 }
 
 /// Bodies → fluid: the body states at the requested time.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BodyStates {
-    /// Step n of the request answered; `time` is its `next_time`.
+    /// Step n of the request answered; `time` is its `next_time`, t_n.
     pub header: Header,
     /// One entry per body this node moves.
     pub bodies: Vec<BodyStateMsg>,
@@ -768,6 +777,7 @@ mod tests {
                 surface_normals: vec![[0.0, -1.0]],
                 surface_weights: vec![0.01],
                 surface_velocities: vec![[0.1, 0.0]],
+                volumes: vec![1e-4, 1e-4],
             }],
         };
         assert_eq!(decode::<BodyStates>(&encode(&states)).unwrap(), states);

@@ -1,10 +1,11 @@
 //! The recorder's side of the bus: every key of a run, and every node's liveliness.
 
-use crate::writer::{McapRecorder, Received, Recorded, RecorderError, now_ns};
+use crate::writer::{McapRecorder, Received, Recorded, RecorderError};
+use protocol::bus::{BusEvent, EventStream};
 use protocol::wire::{NodeName, RunId, keys};
-use protocol::zenoh::{self, Wait, sample::SampleKind};
+use protocol::zenoh;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, sync_channel};
+use std::sync::mpsc::RecvTimeoutError;
 use std::time::Duration;
 
 /// Samples waiting to be recorded before the zenoh callbacks block (as zenoh's
@@ -26,64 +27,26 @@ pub enum RunEnd {
     Stopped,
 }
 
-enum Event {
-    Sample { key: String, payload: Vec<u8> },
-    Liveliness { key: String, alive: bool },
-}
-
 /// Subscriptions to `tisph/<run>/**` and to the liveliness tokens of the run,
 /// each sample stamped with its arrival time.
 pub struct BusSubscription {
     run: RunId,
-    events: Receiver<(u64, Event)>,
-    _messages: zenoh::pubsub::Subscriber<()>,
-    _liveliness: zenoh::pubsub::Subscriber<()>,
+    stream: EventStream,
 }
 
 impl BusSubscription {
     /// Declares the subscribers; from here on nothing published in `run` is missed.
     pub fn subscribe(session: &zenoh::Session, run: &RunId) -> Result<Self, RecorderError> {
-        let (sender, events) = sync_channel(QUEUE);
-        let forward = |sender: SyncSender<(u64, Event)>, liveliness: bool| {
-            move |sample: zenoh::sample::Sample| {
-                let key = sample.key_expr().as_str().to_string();
-                let event = if liveliness {
-                    Event::Liveliness {
-                        key,
-                        alive: sample.kind() == SampleKind::Put,
-                    }
-                } else {
-                    Event::Sample {
-                        key,
-                        payload: sample.payload().to_bytes().into_owned(),
-                    }
-                };
-                // The receiver is gone only once recording is over.
-                let _ = sender.send((now_ns(), event));
-            }
-        };
-        let bus_error = |what: &str, e: zenoh::Error| {
-            RecorderError::Bus(format!("cannot subscribe to {what}: {e}"))
-        };
-        let key = keys::all(run);
-        let messages = session
-            .declare_subscriber(&key)
-            .callback(forward(sender.clone(), false))
-            .wait()
-            .map_err(|e| bus_error(&key, e))?;
-        let key = keys::all_liveliness(run);
-        let liveliness = session
-            .liveliness()
-            .declare_subscriber(&key)
-            .history(true)
-            .callback(forward(sender, true))
-            .wait()
-            .map_err(|e| bus_error(&format!("the liveliness tokens {key}"), e))?;
+        let stream = EventStream::subscribe(
+            session,
+            &[keys::all(run)],
+            Some(&keys::all_liveliness(run)),
+            QUEUE,
+        )
+        .map_err(|e| RecorderError::Bus(e.to_string()))?;
         Ok(Self {
             run: run.clone(),
-            events,
-            _messages: messages,
-            _liveliness: liveliness,
+            stream,
         })
     }
 
@@ -100,9 +63,9 @@ impl BusSubscription {
             if stop.load(Ordering::SeqCst) {
                 break RunEnd::Stopped;
             }
-            match self.events.recv_timeout(POLL) {
-                Ok((log_time, event)) => {
-                    if let Some(end) = self.handle(recorder, log_time, event)? {
+            match self.stream.events.recv_timeout(POLL) {
+                Ok(event) => {
+                    if let Some(end) = self.handle(recorder, event)? {
                         break end;
                     }
                 }
@@ -114,8 +77,8 @@ impl BusSubscription {
                 }
             }
         };
-        while let Ok((log_time, event)) = self.events.try_recv() {
-            self.handle(recorder, log_time, event)?;
+        while let Ok(event) = self.stream.events.try_recv() {
+            self.handle(recorder, event)?;
         }
         Ok(end)
     }
@@ -123,23 +86,28 @@ impl BusSubscription {
     fn handle(
         &self,
         recorder: &mut McapRecorder,
-        log_time: u64,
-        event: Event,
+        event: BusEvent,
     ) -> Result<Option<RunEnd>, RecorderError> {
         match event {
-            Event::Sample { key, payload } => {
-                match recorder.record_raw(&key, &payload, log_time)? {
-                    Recorded::Message(Received::Diagnostics(d)) if d.ends_run() => {
-                        Ok(Some(RunEnd::Ended { status: d.status }))
-                    }
-                    Recorded::Message(_) => Ok(None),
-                    Recorded::Invalid { key, error } => {
-                        eprintln!("recorder: invalid payload on {key}: {error}");
-                        Ok(None)
-                    }
+            BusEvent::Sample {
+                key,
+                payload,
+                received: log_time,
+            } => match recorder.record_raw(&key, &payload, log_time)? {
+                Recorded::Message(Received::Diagnostics(d)) if d.ends_run() => {
+                    Ok(Some(RunEnd::Ended { status: d.status }))
                 }
-            }
-            Event::Liveliness { key, alive } => {
+                Recorded::Message(_) => Ok(None),
+                Recorded::Invalid { key, error } => {
+                    eprintln!("recorder: invalid payload on {key}: {error}");
+                    Ok(None)
+                }
+            },
+            BusEvent::Liveliness {
+                key,
+                alive,
+                received: log_time,
+            } => {
                 let Some(node) = keys::liveliness_node(&self.run, &key) else {
                     eprintln!("recorder: ignoring liveliness token {key}: not a node of the run");
                     return Ok(None);

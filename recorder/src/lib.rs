@@ -22,6 +22,8 @@
 
 #[cfg(feature = "bus")]
 pub mod bus;
+#[cfg(feature = "bus")]
+pub mod node;
 mod recover;
 mod schemas;
 mod writer;

@@ -53,11 +53,11 @@ impl ChannelKind {
             ChannelKind::StepRequest => cbor_envelope(
                 name,
                 wire::StepRequest::KIND,
-                "Fluid node → body nodes: advance to next_time; the forces at t_n.",
+                "Fluid node → body nodes: the body states of step n at next_time, please; the forces at the fluid's time now. Step 0 (dt = 0, next_time = 0) asks for the initial states.",
                 json!({
-                    "header": header("step n and its time t_n"),
-                    "dt": number("time step Δt of step n"),
-                    "next_time": number("t_{n+1} = t_n + Δt, the time the body states are wanted at"),
+                    "header": header("step n, and the fluid's time now t_{n-1} (0 for step 0)"),
+                    "dt": number("Δt = t_n − t_{n−1} (0 for step 0)"),
+                    "next_time": number("t_n, the time the body states are wanted at"),
                     "forces": forces_array(),
                 }),
             ),
@@ -84,6 +84,11 @@ impl ChannelKind {
                                     "description": "quadrature weights (arc length) of the surface points"
                                 },
                                 "surface_velocities": points("body velocity at the surface points"),
+                                "volumes": {
+                                    "type": "array",
+                                    "items": {"type": "number"},
+                                    "description": "area each body particle stands for (constant in time)"
+                                },
                             }),
                         ),
                     },

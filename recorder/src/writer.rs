@@ -12,7 +12,7 @@ use std::fmt;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant};
 
 /// Name of the log in a run's output directory.
 pub const FILE_NAME: &str = "run.mcap";
@@ -156,12 +156,7 @@ pub enum Recorded {
     Invalid { key: String, error: String },
 }
 
-/// Wall-clock time in nanoseconds since the Unix epoch: the log time of a message received now.
-pub fn now_ns() -> u64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
-}
+pub use protocol::bus::now_ns;
 
 /// Writes the MCAP log of one run: one channel per key expression, each with
 /// its schema (see [`crate::schemas`](self) for the encodings), zstd chunks

@@ -12,17 +12,13 @@ pub mod stream;
 mod text;
 pub mod vtk;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::OnceLock;
 
-use anyhow::{Context, Result, bail, ensure};
+use anyhow::{Context, Result, ensure};
 use plotters::style::{FontStyle, register_font};
 
-/// Environment variable that overrides the reference-data directory.
-pub const DATA_DIR_ENV: &str = "TISPH_DATA_DIR";
-
-/// The reference-data directory compiled in: `shared/data` beside the repository.
-const DEFAULT_DATA_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data");
+pub use protocol::data::{DATA_DIR_ENV, data_dir};
 
 /// One snapshot of the particles, as plain slices (fluid arrays all have one entry per fluid particle).
 #[derive(Debug, Clone, Copy)]
@@ -72,30 +68,6 @@ impl ParticleView<'_> {
         );
         Ok(())
     }
-}
-
-/// The reference-data directory: `$TISPH_DATA_DIR` if set, else `shared/data` beside the repository.
-pub fn data_dir() -> Result<PathBuf> {
-    resolve_data_dir(std::env::var_os(DATA_DIR_ENV))
-}
-
-/// The data directory given the value of `TISPH_DATA_DIR`; errors name both places to look.
-fn resolve_data_dir(from_env: Option<std::ffi::OsString>) -> Result<PathBuf> {
-    let (dir, origin) = match from_env {
-        Some(dir) if !dir.is_empty() => (PathBuf::from(dir), format!("from {DATA_DIR_ENV}")),
-        _ => (
-            PathBuf::from(DEFAULT_DATA_DIR),
-            "the compiled-in default".to_string(),
-        ),
-    };
-    if !dir.is_dir() {
-        bail!(
-            "reference data directory {} ({origin}) does not exist; set {DATA_DIR_ENV} \
-             to the directory holding the ghia1982_*.csv tables (default: {DEFAULT_DATA_DIR})",
-            dir.display()
-        );
-    }
-    Ok(dir)
 }
 
 /// Registers the embedded DejaVu Sans faces as plotters' "sans-serif" family, once per process.
@@ -161,6 +133,7 @@ fn format_number(value: f64) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::path::PathBuf;
 
     /// A unique scratch directory under the system temp dir, removed on drop.
     pub(crate) struct TempDir(pub(crate) PathBuf);
@@ -392,22 +365,6 @@ mod tests {
         };
         let message = view.validate().unwrap_err().to_string();
         assert!(message.contains("velocity has 1 entries"), "{message}");
-    }
-
-    #[test]
-    fn a_missing_data_dir_names_the_variable_and_the_default() {
-        let message = resolve_data_dir(Some("/nonexistent/tisph-data".into()))
-            .unwrap_err()
-            .to_string();
-        assert!(message.contains("/nonexistent/tisph-data"), "{message}");
-        assert!(
-            message.contains(DATA_DIR_ENV) && message.contains(DEFAULT_DATA_DIR),
-            "{message}"
-        );
-        assert_eq!(
-            resolve_data_dir(None).unwrap(),
-            PathBuf::from(DEFAULT_DATA_DIR)
-        );
     }
 
     #[test]

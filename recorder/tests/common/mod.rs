@@ -64,6 +64,7 @@ pub fn steps() -> Vec<Step> {
                         name: "fish".into(),
                         velocities: vec![[0.1, -0.0]; positions.len()],
                         normals: vec![[0.0, 1.0]; positions.len()],
+                        volumes: vec![1e-4; positions.len()],
                         positions,
                         surface_positions: vec![[0.25, 0.5]],
                         surface_normals: vec![[1.0, 0.0]],

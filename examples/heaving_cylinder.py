@@ -1,0 +1,158 @@
+#!/usr/bin/env python3
+"""A body node in Python: a cylinder that heaves, y(t) = y0 + A sin(2 pi t / T).
+
+It replaces tisph's body node for one cylinder of a scene, using only zenoh's
+Python API (`pip install eclipse-zenoh`) and `cbor2`, to show the wire protocol
+of the README at work. Run it beside a fluid node of the same run id, e.g.
+
+    tisph node fluid configs/moving_cylinder_re1000.toml --run-id demo \
+        --wait-for controller --set resolution.dx=0.2 --set time.end=1
+    python3 examples/heaving_cylinder.py --run-id demo --dx 0.2 \
+        --centre 3 4 --radius 1 --amplitude 0.25 --period 4
+
+For each step request n it publishes the cylinder's particles and surface
+samples at the request's `next_time`; it prints the force the fluid reports,
+and stops when the fluid node's final diagnostics arrive (exit 0), when the
+fluid node's liveliness token disappears, or after --timeout seconds without
+a request (exit 1).
+"""
+
+import argparse
+import math
+import queue
+import sys
+import time
+
+import cbor2
+import zenoh
+
+PROTOCOL_VERSION = 1
+
+
+def disc(radius, dx):
+    """Concentric rings filling the disc (the body node's sampling): offsets
+    from the centre, outward normals on the outer ring, particle areas."""
+    rings = max(1, round(radius / dx))
+    width = radius / rings
+    offsets, normals, volumes = [], [], []
+    for k in range(rings):
+        r = radius - (k + 0.5) * width
+        count = max(1, round(2 * math.pi * r / dx))
+        stagger = 0.5 if k % 2 else 0.0
+        for j in range(count):
+            a = (j + stagger) * 2 * math.pi / count
+            offsets.append([r * math.cos(a), r * math.sin(a)])
+            normals.append([math.cos(a), math.sin(a)] if k == 0 else [0.0, 0.0])
+            volumes.append(2 * math.pi * r * width / count)
+    return offsets, normals, volumes
+
+
+def circle(radius, dx):
+    """Surface samples: offsets, outward normals and arc-length weights."""
+    count = max(3, round(2 * math.pi * radius / dx))
+    angles = [(j + 0.5) * 2 * math.pi / count for j in range(count)]
+    offsets = [[radius * math.cos(a), radius * math.sin(a)] for a in angles]
+    normals = [[math.cos(a), math.sin(a)] for a in angles]
+    return offsets, normals, [2 * math.pi * radius / count] * count
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--run-id", required=True)
+    p.add_argument("--connect", default="tcp/127.0.0.1:7449", help="the fluid node's endpoint")
+    p.add_argument("--name", default="controller", help="node name (liveliness, key)")
+    p.add_argument("--body", default="cylinder", help="body name, as in the scene")
+    p.add_argument("--dx", type=float, required=True, help="the scene's particle spacing")
+    p.add_argument("--centre", type=float, nargs=2, default=[3.0, 4.0])
+    p.add_argument("--radius", type=float, default=1.0)
+    p.add_argument("--amplitude", type=float, default=0.25)
+    p.add_argument("--period", type=float, default=4.0)
+    p.add_argument("--timeout", type=float, default=30.0)
+    args = p.parse_args()
+
+    offsets, normals, volumes = disc(args.radius, args.dx)
+    s_offsets, s_normals, s_weights = circle(args.radius, args.dx)
+    omega = 2 * math.pi / args.period
+
+    def states(t):
+        y = args.centre[1] + args.amplitude * math.sin(omega * t)
+        v = [0.0, args.amplitude * omega * math.cos(omega * t)]
+        x0 = args.centre[0]
+        return {
+            "name": args.body,
+            "positions": [[x0 + o[0], y + o[1]] for o in offsets],
+            "velocities": [v] * len(offsets),
+            "normals": normals,
+            "surface_positions": [[x0 + o[0], y + o[1]] for o in s_offsets],
+            "surface_normals": s_normals,
+            "surface_weights": s_weights,
+            "surface_velocities": [v] * len(s_offsets),
+            "volumes": volumes,
+        }
+
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("connect/endpoints", f'["{args.connect}"]')
+    conf.insert_json5("listen/endpoints", '["tcp/127.0.0.1:0"]')
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    base = f"tisph/{args.run_id}"
+    inbox = queue.Queue()
+    with zenoh.open(conf) as session:
+        put = lambda kind: lambda s: inbox.put((kind, str(s.key_expr), s.kind, s.payload.to_bytes()))
+        subscribers = [
+            session.declare_subscriber(f"{base}/step/request", put("request")),
+            session.declare_subscriber(f"{base}/diagnostics", put("diagnostics")),
+            session.liveliness().declare_subscriber(f"{base}/alive/fluid", put("alive"), history=True),
+        ]
+        publisher = session.declare_publisher(
+            f"{base}/step/bodies/{args.name}", congestion_control=zenoh.CongestionControl.BLOCK
+        )
+        # Declared last: once the fluid node sees it, our subscribers are in place.
+        token = session.liveliness().declare_token(f"{base}/alive/{args.name}")  # noqa: F841
+        expected = 0
+        while True:
+            try:
+                kind, key, sample_kind, payload = inbox.get(timeout=args.timeout)
+            except queue.Empty:
+                print(f"controller: no message from the fluid node for {args.timeout} s", file=sys.stderr)
+                return 1
+            if kind == "alive":
+                if sample_kind == zenoh.SampleKind.DELETE:
+                    print("controller: the fluid node died", file=sys.stderr)
+                    return 1
+                continue
+            try:
+                envelope = cbor2.loads(payload)
+                message = envelope["message"]
+                header = message["header"]
+            except Exception as e:  # a malformed payload is reported, never used
+                print(f"controller: rejected a payload on {key}: {e}", file=sys.stderr)
+                continue
+            if header["version"] != PROTOCOL_VERSION or header["run_id"] != args.run_id:
+                print(f"controller: ignoring {envelope.get('kind')} of version {header['version']}, run {header['run_id']}", file=sys.stderr)
+                continue
+            if kind == "diagnostics":
+                if message["status"] != "running":
+                    print(f"controller: the run ended at step {header['step']}: {message['status']}")
+                    return 0
+                continue
+            if envelope["kind"] != "step_request" or header["step"] != expected:
+                print(f"controller: not answering step {header['step']} (expected {expected})", file=sys.stderr)
+                continue
+            t = message["next_time"]
+            reply = {
+                "kind": "body_states",
+                "message": {
+                    "header": {"version": PROTOCOL_VERSION, "run_id": args.run_id, "step": header["step"], "time": t},
+                    "bodies": [states(t)],
+                },
+            }
+            publisher.put(cbor2.dumps(reply))
+            for f in message["forces"]:
+                if f["body"] == args.body and header["step"] % 10 == 0:
+                    print(f"controller: step {header['step']} t = {header['time']:.4f}: fx = {f['fx']:.4e}, fy = {f['fy']:.4e}")
+            expected += 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,416 @@
+//! The co-simulation across processes on loopback: the bus run equals the
+//! standalone run bit for bit, a dead body node stops the run with a readable
+//! log, a malformed body message is rejected and counted, and a Python
+//! controller can stand in for the body node.
+
+use protocol::zenoh::Wait;
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdout, Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn tisph() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_tisph"))
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("tisph-bus-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn summary(out: &Path) -> serde_json::Value {
+    let path = out.join("summary.json");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap()
+}
+
+/// A bus file on a free loopback port; returns its path and the endpoint.
+fn bus_file(dir: &Path) -> (PathBuf, String) {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let path = dir.join("bus.toml");
+    std::fs::write(
+        &path,
+        format!("[bus]\nlisten = [\"{endpoint}\"]\nconnect = [\"{endpoint}\"]\npeer_timeout = 5.0\nstartup_timeout = 20.0\n"),
+    )
+    .unwrap();
+    (path, endpoint)
+}
+
+/// `tisph node <kind> <args>` with piped stdout and stderr.
+fn node(kind: &str, args: &[&str]) -> Child {
+    tisph()
+        .args(["node", kind])
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// Reads the fluid node's progress lines until it reports `steps` steps.
+fn wait_for_steps(stdout: ChildStdout, steps: u64) -> std::thread::JoinHandle<()> {
+    let (sender, receiver) = std::sync::mpsc::channel();
+    let reader = std::thread::spawn(move || {
+        let mut sent = false;
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            let n = line
+                .strip_prefix("progress fluid ")
+                .and_then(|rest| rest.split_whitespace().nth(2))
+                .and_then(|n| n.parse::<u64>().ok());
+            if !sent && n.is_some_and(|n| n >= steps) {
+                let _ = sender.send(());
+                sent = true;
+            }
+        }
+    });
+    receiver
+        .recv_timeout(Duration::from_secs(120))
+        .expect("the fluid node reports progress");
+    reader
+}
+
+fn stderr_of(child: &mut Child) -> String {
+    let mut text = String::new();
+    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut text).unwrap();
+    text
+}
+
+/// Waits at most `limit` for a child; kills it on timeout.
+fn wait_within(child: &mut Child, limit: Duration, what: &str) -> std::process::ExitStatus {
+    let start = Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            return status;
+        }
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            panic!("{what} did not stop within {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// Every message of an MCAP file, as (topic, data); panics if it does not read.
+fn read_log(path: &Path) -> Vec<(String, Vec<u8>)> {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| {
+            let m = m.unwrap();
+            (m.channel.topic.clone(), m.data.into_owned())
+        })
+        .collect()
+}
+
+const FISH: [&str; 6] = [
+    "--set",
+    "resolution.dx=0.05",
+    "--set",
+    "time.end=0.05",
+    "--set",
+    "output.png=false",
+];
+
+#[test]
+fn three_processes_equal_the_standalone_run_bit_for_bit() {
+    let dir = temp_dir("identical");
+    let run = |out: &Path, standalone: bool| {
+        let mut c = tisph();
+        c.args(["run", "fish_single", "--quiet"])
+            .args(FISH)
+            .arg("--out")
+            .arg(out);
+        if standalone {
+            c.arg("--standalone");
+        }
+        let o = c.output().unwrap();
+        assert!(
+            o.status.success(),
+            "standalone={standalone}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        summary(out)
+    };
+    let (bus, alone) = (dir.join("bus"), dir.join("standalone"));
+    let (b, s) = (run(&bus, false), run(&alone, true));
+    assert_eq!(b["status"], "ok");
+    assert!(b["steps"].as_u64().unwrap() > 5, "{}", b["steps"]);
+    assert_eq!(b["final_state_hash"], s["final_state_hash"]);
+    assert_eq!(b["coupling"]["mode"], "bus");
+    assert_eq!(s["coupling"]["mode"], "standalone");
+    assert_eq!(b["coupling"]["rejected"]["malformed"], 0);
+    // Step 0 and one exchange per step.
+    assert_eq!(
+        b["coupling"]["exchanges"].as_u64().unwrap(),
+        b["steps"].as_u64().unwrap() + 1
+    );
+    // Both logs hold the same coupling messages: the step requests and body
+    // states of every step, bit for bit.
+    let coupling = |log: Vec<(String, Vec<u8>)>| -> Vec<Vec<u8>> {
+        log.into_iter()
+            .filter(|(topic, _)| topic.contains("/step/"))
+            .map(|(_, data)| data)
+            .collect()
+    };
+    let (from_bus, from_alone) = (
+        coupling(read_log(&bus.join("run.mcap"))),
+        coupling(read_log(&alone.join("run.mcap"))),
+    );
+    assert_eq!(
+        from_bus.len(),
+        2 * (b["steps"].as_u64().unwrap() as usize + 1)
+    );
+    // The run ids differ, so compare the decoded states rather than the bytes.
+    let states = |payloads: &[Vec<u8>]| -> Vec<Vec<protocol::wire::BodyStateMsg>> {
+        payloads
+            .iter()
+            .filter_map(|p| protocol::wire::decode::<protocol::wire::BodyStates>(p).ok())
+            .map(|s| s.bodies)
+            .collect()
+    };
+    assert_eq!(states(&from_bus), states(&from_alone));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn killing_the_body_node_stops_the_run_and_keeps_the_log() {
+    let dir = temp_dir("kill");
+    let (bus, _) = bus_file(&dir);
+    let bus = bus.to_str().unwrap();
+    let out = dir.to_str().unwrap();
+    let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/fish_single.toml");
+    let long = ["--set", "resolution.dx=0.05", "--set", "output.png=false"];
+    let mut recorder = node(
+        "recorder",
+        &["--run-id", "kill", "--out", out, "--bus-config", bus],
+    );
+    let mut body = node(
+        "body",
+        &[
+            &[scene, "--run-id", "kill", "--bus-config", bus][..],
+            &["--wait-for", "recorder"],
+            &long,
+        ]
+        .concat(),
+    );
+    let mut fluid = node(
+        "fluid",
+        &[
+            &[
+                scene,
+                "--run-id",
+                "kill",
+                "--bus-config",
+                bus,
+                "--out",
+                out,
+                "--progress",
+            ][..],
+            &["--wait-for", "recorder", "--wait-for", "bodies"],
+            &long,
+        ]
+        .concat(),
+    );
+    let reader = wait_for_steps(fluid.stdout.take().unwrap(), 20);
+    body.kill().unwrap();
+    let killed = Instant::now();
+    let status = wait_within(&mut fluid, Duration::from_secs(30), "the fluid node");
+    let noticed = killed.elapsed();
+    assert_eq!(status.code(), Some(1));
+    assert!(
+        noticed < Duration::from_secs(10),
+        "noticed after {noticed:?}"
+    );
+    let err = stderr_of(&mut fluid);
+    assert!(err.contains("node bodies died"), "{err}");
+    reader.join().unwrap();
+    let s = summary(&dir);
+    assert!(
+        s["status"].as_str().unwrap().contains("bodies"),
+        "{}",
+        s["status"]
+    );
+    let status = wait_within(&mut recorder, Duration::from_secs(30), "the recorder");
+    assert_eq!(
+        status.code(),
+        Some(1),
+        "the run failed, so does the recorder"
+    );
+    let log = read_log(&dir.join("run.mcap"));
+    let last = log
+        .iter()
+        .rev()
+        .find(|(topic, _)| topic.ends_with("/diagnostics"))
+        .expect("diagnostics in the log");
+    let last: serde_json::Value = serde_json::from_slice(&last.1).unwrap();
+    assert!(
+        last["status"].as_str().unwrap().contains("died"),
+        "{}",
+        last["status"]
+    );
+    assert!(
+        log.iter()
+            .filter(|(t, _)| t.contains("/step/bodies/"))
+            .count()
+            >= 20,
+        "the states before the kill are in the log"
+    );
+    let _ = body.wait();
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_malformed_body_message_is_rejected_and_counted() {
+    let dir = temp_dir("malformed");
+    let (bus_path, endpoint) = bus_file(&dir);
+    let bus = bus_path.to_str().unwrap();
+    let out = dir.to_str().unwrap();
+    let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/fish_single.toml");
+    let run = ["--set", "resolution.dx=0.05", "--set", "time.end=0.3"];
+    let mut body = node(
+        "body",
+        &[&[scene, "--run-id", "bad", "--bus-config", bus][..], &run].concat(),
+    );
+    let mut fluid = node(
+        "fluid",
+        &[
+            &[
+                scene,
+                "--run-id",
+                "bad",
+                "--bus-config",
+                bus,
+                "--out",
+                out,
+                "--progress",
+                "--wait-for",
+                "bodies",
+            ][..],
+            &run,
+        ]
+        .concat(),
+    );
+    let reader = wait_for_steps(fluid.stdout.take().unwrap(), 5);
+    let mut config = protocol::zenoh::Config::default();
+    for (key, value) in [
+        ("mode", "\"peer\"".to_string()),
+        ("connect/endpoints", format!("[\"{endpoint}\"]")),
+        ("listen/endpoints", "[]".to_string()),
+        ("scouting/multicast/enabled", "false".to_string()),
+    ] {
+        config.insert_json5(key, &value).unwrap();
+    }
+    let session = protocol::zenoh::open(config).wait().unwrap();
+    let key = "tisph/bad/step/bodies/intruder";
+    let publisher = session.declare_publisher(key).wait().unwrap();
+    for payload in [
+        &b"not cbor at all"[..],
+        &[0xa1, 0x64, b'k', b'i', b'n', b'd'],
+    ] {
+        publisher.put(payload.to_vec()).wait().unwrap();
+    }
+    let status = wait_within(&mut fluid, Duration::from_secs(120), "the fluid node");
+    let err = stderr_of(&mut fluid);
+    assert!(status.success(), "{err}");
+    assert!(
+        err.contains("rejected a payload on tisph/bad/step/bodies/intruder"),
+        "{err}"
+    );
+    reader.join().unwrap();
+    let s = summary(&dir);
+    assert_eq!(s["status"], "ok");
+    assert_eq!(
+        s["coupling"]["rejected"]["malformed"], 2,
+        "{}",
+        s["coupling"]
+    );
+    assert!(wait_within(&mut body, Duration::from_secs(30), "the body node").success());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_python_controller_drives_the_fluid_node() {
+    let python = std::env::var("PYTHON").unwrap_or_else(|_| "python3".to_string());
+    let probe = Command::new(&python)
+        .args(["-c", "import zenoh, cbor2"])
+        .output();
+    if !probe.is_ok_and(|o| o.status.success()) {
+        eprintln!(
+            "skipped: {python} cannot import zenoh and cbor2 (pip install -r requirements-ci.txt)"
+        );
+        return;
+    }
+    let dir = temp_dir("python");
+    let (bus_path, endpoint) = bus_file(&dir);
+    let out = dir.to_str().unwrap();
+    let scene = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/configs/moving_cylinder_re1000.toml"
+    );
+    let mut fluid = node(
+        "fluid",
+        &[
+            scene,
+            "--run-id",
+            "py",
+            "--bus-config",
+            bus_path.to_str().unwrap(),
+            "--out",
+            out,
+            "--wait-for",
+            "controller",
+            "--set",
+            "resolution.dx=0.2",
+            "--set",
+            "time.end=0.5",
+            "--set",
+            "output.png=false",
+        ],
+    );
+    let controller = Command::new(&python)
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/examples/heaving_cylinder.py"
+        ))
+        .args(["--run-id", "py", "--connect", &endpoint, "--dx", "0.2"])
+        .args([
+            "--centre",
+            "3",
+            "4",
+            "--radius",
+            "1",
+            "--amplitude",
+            "0.25",
+            "--period",
+            "4",
+        ])
+        .output()
+        .unwrap();
+    let status = wait_within(&mut fluid, Duration::from_secs(120), "the fluid node");
+    let err = stderr_of(&mut fluid);
+    assert!(
+        controller.status.success(),
+        "controller: {}\n{}",
+        String::from_utf8_lossy(&controller.stdout),
+        String::from_utf8_lossy(&controller.stderr)
+    );
+    assert!(status.success(), "{err}");
+    let s = summary(&dir);
+    assert_eq!(s["status"], "ok");
+    let steps = s["steps"].as_u64().unwrap();
+    assert!(steps > 5);
+    assert_eq!(s["coupling"]["exchanges"].as_u64().unwrap(), steps + 1);
+    let forces = std::fs::read_to_string(dir.join("forces.csv")).unwrap();
+    assert_eq!(forces.lines().count() as u64, steps + 1);
+    let stdout = String::from_utf8_lossy(&controller.stdout);
+    assert!(stdout.contains("the run ended"), "{stdout}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
