@@ -13,6 +13,22 @@ use std::time::Instant;
 
 #[derive(Subcommand)]
 pub enum BenchCommand {
+    /// Wall time of fish_single over the bus (three processes) against the
+    /// standalone run, side by side: coupling.csv.
+    Coupling {
+        /// Fluid particle counts.
+        #[arg(long, value_delimiter = ',', default_value = "10000,40000")]
+        sizes: Vec<usize>,
+        /// Simulated end time of each run.
+        #[arg(long, default_value_t = 0.2)]
+        end: f64,
+        /// Runs per mode and size; the median is reported.
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
+        /// Output directory.
+        #[arg(long, default_value = "out/coupling")]
+        out: PathBuf,
+    },
     /// Which schemes survive where: cavity and fish_single over Reynolds
     /// numbers, classified stable / blow-up / penetration / disordered.
     Stability {
@@ -84,6 +100,12 @@ pub fn run(command: BenchCommand) -> Result<ExitCode> {
         } => step(&sizes, &schemes, &threads, repeats.max(1), &out),
         BenchCommand::Pareto { quick, out } => pareto(quick, &out),
         BenchCommand::Stability { quick, out } => stability(quick, &out),
+        BenchCommand::Coupling {
+            sizes,
+            end,
+            repeats,
+            out,
+        } => crate::coupling_bench::coupling(&sizes, end, repeats.max(1), &out),
     }
 }
 

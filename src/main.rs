@@ -2,6 +2,7 @@
 //! them, benchmark the solver, and run one node of a co-simulation.
 
 mod bench;
+mod coupling_bench;
 mod launcher;
 
 use anyhow::{Context, Result, bail};

@@ -18,6 +18,7 @@ use crate::sampling::VelocitySampler;
 use crate::simulation::Simulation;
 use crate::timing::PhaseTimes;
 use anyhow::{Context, Result};
+use protocol::bodies::{BodyConfig, Motion, Shape};
 use protocol::config::SceneConfig;
 use protocol::wire::{
     Diagnostics, Forces, Header, KIND_BODY, KIND_FLUID, KIND_WALL, ParticleFrame, RunId,
@@ -400,6 +401,37 @@ pub fn run_scene(
         );
         write_line_chart(&png, &chart_csv, &spec, &series)?;
         outputs.extend([csv, png, chart_csv]);
+        let coefficients: Vec<Series> = config
+            .bodies
+            .iter()
+            .enumerate()
+            .filter_map(|(b, body)| {
+                let (u, d, along) = drag_scales(body)?;
+                let q = 0.5 * config.fluid.density * u * u * d;
+                // Drag: the force component against the motion.
+                let rows: Vec<(f64, f64)> = force_series[2 * b]
+                    .iter()
+                    .zip(&force_series[2 * b + 1])
+                    .map(|(&(t, fx), &(_, fy))| (t, -(fx * along[0] + fy * along[1]) / q))
+                    .collect();
+                Some(Series::new(
+                    format!("{} C_D", body.name),
+                    rows,
+                    SeriesStyle::Line,
+                ))
+            })
+            .collect();
+        if !coefficients.is_empty() {
+            let png = out_dir.join("drag_coefficient.png");
+            let csv = out_dir.join("drag_coefficient.csv");
+            let spec = ChartSpec::new(
+                format!("{}: drag coefficient C_D = -2 F·û / (ρ U² D)", config.scene),
+                "t",
+                "C_D",
+            );
+            write_line_chart(&png, &csv, &spec, &coefficients)?;
+            outputs.extend([png, csv]);
+        }
     }
 
     let mut ghia = None;
@@ -525,6 +557,29 @@ pub fn run_scene(
         .with_context(|| format!("writing {}", path.display()))?;
     let ok = summary.status == "ok";
     Ok(RunOutcome { summary, ok })
+}
+
+/// Speed U, frontal width D and direction of motion û of a translating body
+/// (None for other motions).
+fn drag_scales(body: &BodyConfig) -> Option<(f64, f64, [f64; 2])> {
+    let Motion::Translating { velocity } = body.motion else {
+        return None;
+    };
+    let u = velocity[0].hypot(velocity[1]);
+    if u == 0.0 {
+        return None;
+    }
+    let along = [velocity[0] / u, velocity[1] / u];
+    let d = match body.shape {
+        Shape::Cylinder { radius } => 2.0 * radius,
+        // Width across the motion of an axis-aligned rectangle.
+        Shape::Block { size } => size[1] * along[0].abs() + size[0] * along[1].abs(),
+        Shape::Naca {
+            thickness, length, ..
+        } => thickness * length,
+        Shape::Leech { thickness, .. } => thickness,
+    };
+    Some((u, d, along))
 }
 
 /// The simulation at t = 0: the body states of step 0 come through the link.
