@@ -84,9 +84,12 @@ pub fn coupling(sizes: &[usize], end: f64, repeats: usize, out: &Path) -> Result
         "states bytes"
     );
     for &n in sizes {
-        // dx must divide the box: the nearest whole number of particles across.
-        let across = (FISH_BOX[0] / (FISH_BOX[0] * FISH_BOX[1] / n as f64).sqrt()).round();
-        let dx = FISH_BOX[0] / across;
+        // dx must divide both sides of the box: an even number of particles
+        // across the short side (at 141, the nearest to 40 000 particles,
+        // wcsph blows up at step 11: measured, not yet understood).
+        let across =
+            2.0 * (FISH_BOX[1] / (FISH_BOX[0] * FISH_BOX[1] / n as f64).sqrt() / 2.0).round();
+        let dx = FISH_BOX[1] / across;
         let mut walls = [Vec::new(), Vec::new()];
         let mut last = None;
         for repeat in 0..repeats {
