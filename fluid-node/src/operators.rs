@@ -317,3 +317,27 @@ pub fn summation_density<K: Kernel>(
         *rho = s;
     });
 }
+
+/// Adds the density-invariant term of the Poisson source at fluid particles
+/// (Asai et al. 2012, eq. 20; Hu & Adams 2007): D_i += (α/Δt) (ρ0 − ρ_i)/ρ0,
+/// `rate` = α/Δt. With ρ_i a summation density over every particle, walls
+/// included, a fluid particle pressed into a wall, a corner or a cluster has
+/// ρ_i > ρ0 and the pressure pushes it back out; the velocity-divergence
+/// source alone lets such position errors accumulate.
+pub fn add_density_invariant_source(
+    particles: &Particles,
+    density: &[f64],
+    rho0: f64,
+    rate: f64,
+    div: &mut [f64],
+) {
+    let kind = &particles.kind;
+    div.par_iter_mut()
+        .zip(density.par_iter())
+        .enumerate()
+        .for_each(|(i, (d, rho))| {
+            if kind[i] == Kind::Fluid {
+                *d += rate * (rho0 - rho) / rho0;
+            }
+        });
+}

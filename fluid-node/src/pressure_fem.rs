@@ -180,7 +180,8 @@ impl PoissonProjection for FemPressure {
         let mut clock = Instant::now();
         self.particles_to_nodes(input, div);
         lap(&mut clock, &mut timing.p2g);
-        // K p = −(ρ/Δt) M D with homogeneous Neumann walls (DESIGN §2 step 4).
+        // K p = −(ρ/Δt) M D + ∮ N ∂p/∂n (DESIGN §2 step 4): homogeneous Neumann
+        // walls (the thesis) or the wall flux (`pressure.wall_flux`).
         let scale = input.rho0 / dt;
         for (s, d) in self.node_source.iter_mut().zip(&self.node_div) {
             *s = scale * d;

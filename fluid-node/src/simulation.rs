@@ -111,6 +111,7 @@ struct Scratch {
     shift: Vec<[f64; 2]>,
     pressure: Vec<f64>,
     renorm_source: Vec<Renorm>,
+    density: Vec<f64>,
 }
 
 impl Simulation {
@@ -808,6 +809,21 @@ impl Simulation {
                     );
                 }
             }
+            // 2b. Density-invariant term (Asai et al. 2012): ∇·u* + α (ρ0 − ρ)/(ρ0 Δt).
+            let alpha = self.config.pressure.density_relaxation;
+            if alpha > 0.0 {
+                s.density.resize(n, 0.0);
+                operators::summation_density(&k, &self.cells, p, &mut s.density);
+                let rho0 =
+                    lattice_density(&k, self.config.resolution.dx, self.config.fluid.density);
+                operators::add_density_invariant_source(
+                    p,
+                    &s.density,
+                    rho0,
+                    alpha / dt,
+                    &mut s.div,
+                );
+            }
             lap(&mut clock, &mut self.timing.divergence);
         });
         // 3–5. Poisson solve and ∇p at the particles.
@@ -1098,6 +1114,20 @@ impl Simulation {
             Integrator::Projection(_) => None,
         }
     }
+}
+
+/// Kernel summation density Σ m W of a particle inside a full square lattice
+/// of spacing `dx` and density `rho0` (the ρ0 of the density-invariant term:
+/// a lattice sum is not exactly ρ0).
+fn lattice_density<K: Kernel>(k: &K, dx: f64, rho0: f64) -> f64 {
+    let reach = (k.support() / dx).ceil() as i64;
+    let mut sum = 0.0;
+    for a in -reach..=reach {
+        for b in -reach..=reach {
+            sum += k.w((a as f64).hypot(b as f64) * dx);
+        }
+    }
+    rho0 * dx * dx * sum
 }
 
 /// True when `x` lies in one of the boxes.

@@ -289,6 +289,13 @@ pub struct PressureConfig {
     /// false (the thesis): homogeneous Neumann, walls inside the divergence.
     #[serde(default)]
     pub wall_flux: bool,
+    /// α of the density-invariant term in the Poisson source (Asai et al.
+    /// 2012): ∇²p = (ρ0/Δt) ∇·u* + α (ρ0 − ρ)/Δt², ρ the kernel summation
+    /// density over all particles, walls included, so that fluid crowded
+    /// against a wall, into a corner or into a cluster (ρ > ρ0) is spread out
+    /// again; 0 = off (the thesis).
+    #[serde(default)]
+    pub density_relaxation: f64,
     /// How ∇p reaches the particles (isph-fem).
     #[serde(default = "default_gradient_route")]
     pub gradient: GradientRoute,
@@ -313,6 +320,7 @@ impl Default for PressureConfig {
             mls_radius_over_dx: default_mls_radius(),
             mls_min_reciprocal_condition: default_mls_rcond(),
             wall_flux: false,
+            density_relaxation: 0.0,
             gradient: default_gradient_route(),
             internal_nodes: default_internal_nodes(),
             internal_radius_over_element: default_internal_radius(),
@@ -559,6 +567,13 @@ impl SceneConfig {
         }
         if self.time.dt_max < 0.0 {
             return bad("time.dt_max", "must be ≥ 0".to_string());
+        }
+        let alpha = self.pressure.density_relaxation;
+        if !(0.0..=1.0).contains(&alpha) {
+            return bad(
+                "pressure.density_relaxation",
+                format!("must lie in [0, 1], got {alpha}"),
+            );
         }
         if self.output.centerline_points < 65 {
             return bad(
