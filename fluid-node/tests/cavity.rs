@@ -116,3 +116,46 @@ fn fem_projection_reduces_divergence_of_a_compressive_field() {
     // exactly in the SPH operator that measures it here.
     assert!(before / after > 10.0, "{before} → {after}");
 }
+
+#[test]
+fn four_sided_cavity_with_block_stays_stable_only_with_wall_flux_and_density_term() {
+    // All four walls move; in the two corners where both walls move in, the
+    // thesis's route (homogeneous Neumann, walls in the divergence, ∂p/∂n = 0 on
+    // the walls) cannot push the trapped particles out: blow-up at t ≈ 1.7 at
+    // 20×20 (measured). The scene's wall flux and density-invariant source keep
+    // it alive (measured to t = 10 here, t = 50 at 50×50).
+    let mut thesis = scene(
+        "cavity4_block_re2500",
+        &[
+            "resolution.dx=0.05",
+            "time.end=4",
+            "pressure.wall_flux=false",
+            "pressure.density_relaxation=0",
+        ],
+    );
+    let failed = (0..10_000).find_map(|_| thesis.step(4.0).err().map(|_| thesis.time));
+    assert!(
+        failed.is_some_and(|t| t < 4.0),
+        "the thesis's route no longer blows up: {failed:?}"
+    );
+    let mut sim = scene(
+        "cavity4_block_re2500",
+        &["resolution.dx=0.05", "time.end=10"],
+    );
+    run(&mut sim);
+    assert_eq!(sim.max_penetrations, 0);
+    assert!(sim.max_speed() < 3.0, "max speed {}", sim.max_speed());
+}
+
+#[test]
+fn coarse_isph_fem_cavity_re1000_stays_off_the_walls() {
+    // Measured at 25×25 to t = 10 with the scene's wall flux and
+    // density-invariant source: no particle ever crosses a wall (the reflection
+    // guard never acts), disorder 0.009; on the thesis's route it blows up at
+    // t ≈ 1.5.
+    let mut sim = scene("cavity_re1000", &["resolution.dx=0.04", "time.end=10"]);
+    run(&mut sim);
+    assert_eq!(sim.max_penetrations, 0);
+    assert_eq!(sim.wall_reflections, 0);
+    assert!(sim.disorder() < 0.02, "disorder {}", sim.disorder());
+}
