@@ -388,6 +388,17 @@ fn pareto(quick: bool, out: &std::path::Path) -> Result<ExitCode> {
 /// run that neither blew up nor penetrated counts as disordered.
 const DISORDER_LIMIT: f64 = 0.1;
 
+/// The cavity scene whose settings a run at `re` uses: `cavity_re100` (the
+/// thesis's wall treatment, the most accurate at Re 100) below Re 1000, and
+/// `cavity_re1000` (wall flux and density-invariant source) from Re 1000 on.
+fn cavity_scene(re: f64) -> &'static str {
+    if re < 1000.0 {
+        "cavity_re100"
+    } else {
+        "cavity_re1000"
+    }
+}
+
 fn stability(quick: bool, out: &std::path::Path) -> Result<ExitCode> {
     use fluid_node::output::grid::{GridCell, write_cell_grid};
     use fluid_node::run::run_scene;
@@ -397,11 +408,12 @@ fn stability(quick: bool, out: &std::path::Path) -> Result<ExitCode> {
     } else {
         &[100.0, 1000.0, 2500.0, 5000.0, 10000.0]
     };
-    // (scene, dx, end time) per case.
+    // (scene, dx, end time) per case; "cavity" runs each Re from its own scene
+    // file (see `cavity_scene`).
     let cases: [(&str, f64, f64); 2] = if quick {
-        [("cavity_re100", 0.05, 10.0), ("fish_single", 0.04, 2.0)]
+        [("cavity", 0.05, 10.0), ("fish_single", 0.04, 2.0)]
     } else {
-        [("cavity_re100", 0.02, 20.0), ("fish_single", 0.02, 3.0)]
+        [("cavity", 0.02, 20.0), ("fish_single", 0.02, 3.0)]
     };
     let mut csv = String::from("scheme,scene,re,dx,t_end,status,t_fail,penetrations,disorder\n");
     let mut rows: Vec<String> = Vec::new();
@@ -409,7 +421,7 @@ fn stability(quick: bool, out: &std::path::Path) -> Result<ExitCode> {
     let mut grid: Vec<Vec<GridCell>> = Vec::new();
     for (scene, _, _) in cases {
         for &re in reynolds {
-            columns.push(format!("{} Re {re}", scene.trim_end_matches("_re100")));
+            columns.push(format!("{scene} Re {re}"));
         }
     }
     for (scheme, shifting) in PARETO_SCHEMES {
@@ -421,6 +433,11 @@ fn stability(quick: bool, out: &std::path::Path) -> Result<ExitCode> {
         let mut line = Vec::new();
         for (scene, dx, end) in cases {
             for &re in reynolds {
+                let scene = if scene == "cavity" {
+                    cavity_scene(re)
+                } else {
+                    scene
+                };
                 let path = crate::configs_dir().join(format!("{scene}.toml"));
                 let config = SceneConfig::load(
                     &path,
