@@ -372,6 +372,8 @@ fn a_python_controller_drives_the_fluid_node() {
             "--set",
             "time.end=0.5",
             "--set",
+            "time.dt_max=0.04",
+            "--set",
             "output.png=false",
         ],
     );
