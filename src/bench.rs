@@ -3,6 +3,7 @@
 
 use anyhow::{Context, Result};
 use clap::Subcommand;
+use fluid_node::run::cpu_seconds;
 use fluid_node::simulation::Simulation;
 use fluid_node::timing::PhaseTimes;
 use protocol::config::SceneConfig;
@@ -53,8 +54,14 @@ pub enum BenchCommand {
     },
 }
 
-/// Median seconds per step, milliseconds per phase, fluid particle count.
-type Measurement = (f64, Vec<(&'static str, f64)>, usize);
+/// What one configuration measured (medians over the repeats).
+struct Measurement {
+    wall_per_step: f64,
+    cpu_per_step: f64,
+    phases: Vec<(&'static str, f64)>,
+    fluid: usize,
+    peak_bytes: Option<f64>,
+}
 
 /// One measured configuration.
 #[derive(Debug, Clone, Serialize)]
@@ -65,8 +72,16 @@ struct StepMeasurement {
     steps: u64,
     /// Median wall seconds per step.
     seconds_per_step: f64,
+    /// Median CPU seconds per step (all threads of the process).
+    cpu_seconds_per_step: f64,
     /// Fluid particle-steps per wall second, divided by the thread count.
     particle_steps_per_second_per_core: f64,
+    /// Fluid particle-steps per CPU second (insensitive to other jobs
+    /// taking the cores, sensitive to idle threads spinning).
+    particle_steps_per_cpu_second: f64,
+    /// Peak resident memory of the simulation over its fluid particle count
+    /// (Linux: VmHWM reset before the simulation is built); NaN elsewhere.
+    peak_bytes_per_particle: f64,
     /// Wall speed-up over the first thread count of the same scheme and size.
     speedup: f64,
     /// Milliseconds per step in each phase (last repeat).
@@ -111,8 +126,16 @@ fn step(
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let mut rows: Vec<StepMeasurement> = Vec::new();
     println!(
-        "{:<10} {:>9} {:>3} {:>7} {:>12} {:>16} {:>8}  phases (ms/step)",
-        "scheme", "particles", "thr", "steps", "ms/step", "p-steps/s/core", "speedup"
+        "{:<10} {:>9} {:>3} {:>7} {:>9} {:>14} {:>13} {:>7} {:>6}  phases (ms/step)",
+        "scheme",
+        "particles",
+        "thr",
+        "steps",
+        "ms/step",
+        "p-steps/s/core",
+        "p-steps/CPU-s",
+        "speedup",
+        "B/part"
     );
     for scheme in schemes {
         for &n in sizes {
@@ -125,21 +148,24 @@ fn step(
                     .num_threads(t)
                     .build()
                     .context("thread pool")?;
-                let (median, phases, fluid) = pool.install(|| -> Result<Measurement> {
+                let m = pool.install(|| -> Result<Measurement> {
+                    let rss_before = reset_peak_rss();
                     let mut sim = Simulation::new(config.clone())?;
                     // Spin up: the first steps start the flow and fill caches.
                     for _ in 0..steps.min(20) {
                         sim.step(f64::INFINITY)?;
                     }
-                    let mut samples = Vec::with_capacity(repeats);
+                    let mut wall = Vec::with_capacity(repeats);
+                    let mut cpu = Vec::with_capacity(repeats);
                     let mut phases = Vec::new();
                     for _ in 0..repeats {
                         sim.timing = PhaseTimes::default();
-                        let start = Instant::now();
+                        let (start, cpu0) = (Instant::now(), cpu_seconds());
                         for _ in 0..steps {
                             sim.step(f64::INFINITY)?;
                         }
-                        samples.push(start.elapsed().as_secs_f64() / steps as f64);
+                        cpu.push((cpu_seconds() - cpu0) / steps as f64);
+                        wall.push(start.elapsed().as_secs_f64() / steps as f64);
                         phases = sim
                             .timing
                             .entries()
@@ -147,9 +173,16 @@ fn step(
                             .map(|&(name, t)| (name, t * 1e3 / steps as f64))
                             .collect();
                     }
-                    samples.sort_by(f64::total_cmp);
-                    Ok((samples[samples.len() / 2], phases, sim.fluid_count()))
+                    let peak_bytes = rss_before.zip(peak_rss()).map(|(a, b)| b - a);
+                    Ok(Measurement {
+                        wall_per_step: median(&mut wall),
+                        cpu_per_step: median(&mut cpu),
+                        phases,
+                        fluid: sim.fluid_count(),
+                        peak_bytes,
+                    })
                 })?;
+                let (median, fluid) = (m.wall_per_step, m.fluid);
                 let speedup = base.map_or(1.0, |b| b / median);
                 base.get_or_insert(median);
                 let row = StepMeasurement {
@@ -158,9 +191,12 @@ fn step(
                     threads: t,
                     steps,
                     seconds_per_step: median,
+                    cpu_seconds_per_step: m.cpu_per_step,
                     particle_steps_per_second_per_core: fluid as f64 / median / t as f64,
+                    particle_steps_per_cpu_second: fluid as f64 / m.cpu_per_step,
+                    peak_bytes_per_particle: m.peak_bytes.map_or(f64::NAN, |b| b / fluid as f64),
                     speedup,
-                    phase_ms: phases,
+                    phase_ms: m.phases,
                 };
                 let phases: Vec<String> = row
                     .phase_ms
@@ -169,14 +205,16 @@ fn step(
                     .map(|(name, ms)| format!("{name} {ms:.2}"))
                     .collect();
                 println!(
-                    "{:<10} {:>9} {:>3} {:>7} {:>12.3} {:>16.3e} {:>8.2}  {}",
+                    "{:<10} {:>9} {:>3} {:>7} {:>9.3} {:>14.3e} {:>13.3e} {:>7.2} {:>6.0}  {}",
                     row.scheme,
                     row.fluid_particles,
                     row.threads,
                     row.steps,
                     row.seconds_per_step * 1e3,
                     row.particle_steps_per_second_per_core,
+                    row.particle_steps_per_cpu_second,
                     row.speedup,
+                    row.peak_bytes_per_particle,
                     phases.join(" ")
                 );
                 rows.push(row);
@@ -184,7 +222,7 @@ fn step(
         }
     }
     let mut csv = String::from(
-        "scheme,fluid_particles,threads,steps,seconds_per_step,particle_steps_per_second_per_core,speedup",
+        "scheme,fluid_particles,threads,steps,seconds_per_step,cpu_seconds_per_step,particle_steps_per_second_per_core,particle_steps_per_cpu_second,speedup,peak_bytes_per_particle",
     );
     for (name, _) in PhaseTimes::default().entries() {
         csv.push_str(&format!(",{name}_ms"));
@@ -192,14 +230,17 @@ fn step(
     csv.push('\n');
     for r in &rows {
         csv.push_str(&format!(
-            "{},{},{},{},{:.6e},{:.6e},{:.4}",
+            "{},{},{},{},{:.6e},{:.6e},{:.6e},{:.6e},{:.4},{:.0}",
             r.scheme,
             r.fluid_particles,
             r.threads,
             r.steps,
             r.seconds_per_step,
+            r.cpu_seconds_per_step,
             r.particle_steps_per_second_per_core,
-            r.speedup
+            r.particle_steps_per_cpu_second,
+            r.speedup,
+            r.peak_bytes_per_particle
         ));
         for (_, ms) in &r.phase_ms {
             csv.push_str(&format!(",{ms:.4}"));
@@ -213,6 +254,44 @@ fn step(
     )?;
     println!("wrote {}", out.join("bench_step.csv").display());
     Ok(ExitCode::SUCCESS)
+}
+
+/// Median of a non-empty sample (sorts it).
+fn median(samples: &mut [f64]) -> f64 {
+    samples.sort_by(f64::total_cmp);
+    samples[samples.len() / 2]
+}
+
+/// A field of /proc/self/status in bytes (Linux; None elsewhere).
+fn proc_status_bytes(field: &str) -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with(field))?;
+    let kb: f64 = line[field.len()..]
+        .trim()
+        .trim_end_matches("kB")
+        .trim()
+        .parse()
+        .ok()?;
+    Some(kb * 1024.0)
+}
+
+/// Resets the peak resident set size to the current one (writing 5 to
+/// /proc/self/clear_refs) and returns the current one. With glibc, large
+/// blocks are first pinned to mmap, so that the memory of an earlier
+/// measurement is returned to the system and not counted against a later one.
+fn reset_peak_rss() -> Option<f64> {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only changes an allocator tunable.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 128 * 1024);
+    }
+    std::fs::write("/proc/self/clear_refs", "5").ok()?;
+    proc_status_bytes("VmRSS:")
+}
+
+/// Peak resident set size since the last [`reset_peak_rss`].
+fn peak_rss() -> Option<f64> {
+    proc_status_bytes("VmHWM:")
 }
 
 /// A scheme of the speed–accuracy chart: the config scheme and whether it shifts.
