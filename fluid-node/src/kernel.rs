@@ -25,14 +25,18 @@ pub trait Kernel: Copy + Send + Sync {
 pub struct CubicSpline {
     h: f64,
     alpha: f64,
+    /// α/h², the scale of F.
+    grad_scale: f64,
 }
 
 impl CubicSpline {
     /// Cubic spline of smoothing length h.
     pub fn new(h: f64) -> Self {
+        let alpha = 10.0 / (7.0 * PI * h * h);
         Self {
             h,
-            alpha: 10.0 / (7.0 * PI * h * h),
+            alpha,
+            grad_scale: alpha / (h * h),
         }
     }
 }
@@ -42,31 +46,27 @@ impl Kernel for CubicSpline {
     fn h(&self) -> f64 {
         self.h
     }
+    // Both pieces are evaluated and one is selected: the choice depends on
+    // the distance, which a branch predictor cannot guess.
     #[inline(always)]
     fn w(&self, r: f64) -> f64 {
         let q = r / self.h;
-        if q < 1.0 {
-            self.alpha * (1.0 - 1.5 * q * q + 0.75 * q * q * q)
-        } else if q < 2.0 {
-            let t = 2.0 - q;
-            self.alpha * 0.25 * t * t * t
-        } else {
-            0.0
-        }
+        let t = 2.0 - q;
+        let inner = self.alpha * (1.0 - 1.5 * q * q + 0.75 * q * q * q);
+        let outer = self.alpha * 0.25 * t * t * t;
+        let w = if q < 1.0 { inner } else { outer };
+        if q < 2.0 { w } else { 0.0 }
     }
     #[inline(always)]
     fn grad_factor(&self, r: f64) -> f64 {
         let q = r / self.h;
-        let c = self.alpha / (self.h * self.h);
-        if q < 1.0 {
-            // dW/dr = α/h (−3q + 9/4 q²), divided by r = q h.
-            c * (-3.0 + 2.25 * q)
-        } else if q < 2.0 {
-            let t = 2.0 - q;
-            -0.75 * c * t * t / q
-        } else {
-            0.0
-        }
+        let c = self.grad_scale;
+        let t = 2.0 - q;
+        // dW/dr = α/h (−3q + 9/4 q²), divided by r = q h.
+        let inner = c * (-3.0 + 2.25 * q);
+        let outer = -0.75 * c * t * t / q;
+        let f = if q < 1.0 { inner } else { outer };
+        if q < 2.0 { f } else { 0.0 }
     }
 }
 
@@ -75,14 +75,18 @@ impl Kernel for CubicSpline {
 pub struct WendlandC2 {
     h: f64,
     alpha: f64,
+    /// −5α/h², the scale of F.
+    grad_scale: f64,
 }
 
 impl WendlandC2 {
     /// Wendland C2 of smoothing length h.
     pub fn new(h: f64) -> Self {
+        let alpha = 7.0 / (4.0 * PI * h * h);
         Self {
             h,
-            alpha: 7.0 / (4.0 * PI * h * h),
+            alpha,
+            grad_scale: -5.0 * alpha / (h * h),
         }
     }
 }
@@ -108,7 +112,7 @@ impl Kernel for WendlandC2 {
         if q < 2.0 {
             // dW/dr = −5 α q (1 − q/2)³ / h, divided by r = q h.
             let t = 1.0 - 0.5 * q;
-            -5.0 * self.alpha / (self.h * self.h) * t * t * t
+            self.grad_scale * t * t * t
         } else {
             0.0
         }

@@ -1,6 +1,8 @@
 //! Cell-linked list: particles binned into square cells of the support radius
 //! and sorted by cell, so that the 3×3 cell stencil of a particle is three
-//! contiguous runs of memory (or up to nine with periodic images).
+//! contiguous runs of memory (or up to nine with periodic images). After each
+//! sort the pairs within the support are listed once, in cell order, and
+//! every pass over the pairs of that step reads the list.
 
 // Index loops over cell ranges read clearer than iterator chains here.
 #![allow(clippy::needless_range_loop)]
@@ -18,7 +20,38 @@ pub struct CellList {
     /// `start[c]..start[c+1]` are the particles of cell c (row-major, x fastest).
     start: Vec<u32>,
     support2: f64,
+    /// The pairs of the last [`CellList::build_pairs`], in chunks of
+    /// [`PAIR_CHUNK`] consecutive particles (one chunk per parallel task).
+    pairs: Vec<PairChunk>,
+    /// Particle count of the pair list.
+    listed: usize,
 }
+
+/// Particles per chunk of the pair list.
+const PAIR_CHUNK: usize = 256;
+
+/// The neighbours of [`PAIR_CHUNK`] consecutive particles, each particle's in
+/// cell order: `offsets[k]..offsets[k + 1]` index `j` and `r` for the k-th.
+#[derive(Debug, Clone, Default)]
+struct PairChunk {
+    offsets: Vec<u32>,
+    /// Neighbour index j.
+    j: Vec<u32>,
+    /// r_ij = r_i − r_j, periodic images resolved.
+    r: Vec<[f64; 2]>,
+}
+
+/// Candidates of one particle that the branch-free filter of
+/// [`CellList::build_pairs`] takes (a power of two; 9 cells hold about 61 on a
+/// lattice with h = 1.3 dx); more take a slower path.
+const STENCIL_BUFFER: usize = 256;
+
+/// Neighbours whose kernel quantities are evaluated together (about 21 per
+/// particle on a lattice with h = 1.3 dx).
+const WEIGHT_BLOCK: usize = 32;
+
+/// At most nine runs of candidate particles (first, end, image shift of r_j).
+type Stencil = ([(u32, u32, [f64; 2]); 9], usize);
 
 impl CellList {
     /// A binning of `[lo, hi]` with cells at least `support` wide. A periodic
@@ -44,6 +77,8 @@ impl CellList {
             period,
             start: vec![0; n[0] * n[1] + 1],
             support2: support * support,
+            pairs: Vec::new(),
+            listed: 0,
         }
     }
 
@@ -94,16 +129,12 @@ impl CellList {
         })
     }
 
-    /// Calls `f(j, r_ij, |r_ij|²)` for every particle j within the support of
-    /// particle position `pi` (itself included, with r = 0), r_ij = r_i − r_j
-    /// with periodic images resolved. `pos` must be the sorted positions.
+    /// The runs of particles in the 3×3 cells around position `pi`, with the
+    /// shift that brings a periodic image next to `pi`.
     #[inline(always)]
-    pub fn for_each_neighbour<F: FnMut(usize, [f64; 2], f64)>(
-        &self,
-        pos: &[[f64; 2]],
-        pi: [f64; 2],
-        mut f: F,
-    ) {
+    fn stencil(&self, pi: [f64; 2]) -> Stencil {
+        let mut runs = [(0, 0, [0.0; 2]); 9];
+        let mut count = 0;
         let (cx, cy) = self.cell_of(pi);
         let (nx, ny) = (self.n[0] as isize, self.n[1] as isize);
         for dy in -1isize..=1 {
@@ -119,40 +150,135 @@ impl CellList {
                 }
             }
             let base = row as usize * self.n[0];
-            if self.period[0].is_none() {
-                let lo = (cx as isize - 1).max(0) as usize;
-                let hi = (cx as isize + 1).min(nx - 1) as usize;
-                let (a, b) = (self.start[base + lo], self.start[base + hi + 1]);
-                for j in a as usize..b as usize {
-                    let pj = pos[j];
-                    let r = [pi[0] - pj[0], pi[1] - (pj[1] + shift_y)];
-                    let r2 = r[0] * r[0] + r[1] * r[1];
-                    if r2 < self.support2 {
-                        f(j, r, r2);
+            match self.period[0] {
+                None => {
+                    let lo = (cx as isize - 1).max(0) as usize;
+                    let hi = (cx as isize + 1).min(nx - 1) as usize;
+                    runs[count] = (
+                        self.start[base + lo],
+                        self.start[base + hi + 1],
+                        [0.0, shift_y],
+                    );
+                    count += 1;
+                }
+                Some(l) => {
+                    for dx in -1isize..=1 {
+                        let mut col = cx as isize + dx;
+                        let mut shift_x = 0.0;
+                        if col < 0 {
+                            shift_x = -l;
+                            col += nx;
+                        } else if col >= nx {
+                            shift_x = l;
+                            col -= nx;
+                        }
+                        let c = base + col as usize;
+                        runs[count] = (self.start[c], self.start[c + 1], [shift_x, shift_y]);
+                        count += 1;
                     }
                 }
-            } else {
-                let l = self.period[0].unwrap_or(0.0);
-                for dx in -1isize..=1 {
-                    let mut col = cx as isize + dx;
-                    let mut shift_x = 0.0;
-                    if col < 0 {
-                        shift_x = -l;
-                        col += nx;
-                    } else if col >= nx {
-                        shift_x = l;
-                        col -= nx;
+            }
+        }
+        (runs, count)
+    }
+
+    /// Lists, for every particle of the sorted positions `pos`, the particles
+    /// within the support (itself included, with r = 0) in cell order, for
+    /// [`CellList::for_each_neighbour`]. Keeps its buffers from step to step.
+    pub fn build_pairs(&mut self, pos: &[[f64; 2]]) {
+        let n = pos.len();
+        let mut chunks = std::mem::take(&mut self.pairs);
+        chunks.resize_with(n.div_ceil(PAIR_CHUNK), PairChunk::default);
+        let this = &*self;
+        chunks.par_iter_mut().enumerate().for_each(|(c, chunk)| {
+            chunk.offsets.clear();
+            chunk.j.clear();
+            chunk.r.clear();
+            chunk.offsets.push(0);
+            // Candidates of one particle, every one written and kept by
+            // advancing the end only when in the support (no branch to mispredict).
+            let mut js = [0u32; STENCIL_BUFFER];
+            let mut rs = [[0.0; 2]; STENCIL_BUFFER];
+            for i in c * PAIR_CHUNK..((c + 1) * PAIR_CHUNK).min(n) {
+                let pi = pos[i];
+                let (runs, count) = this.stencil(pi);
+                let runs = &runs[..count];
+                let candidates: u32 = runs.iter().map(|&(a, b, _)| b - a).sum();
+                if candidates as usize <= STENCIL_BUFFER {
+                    let mut kept = 0;
+                    for &(a, b, shift) in runs {
+                        for (k, pj) in pos[a as usize..b as usize].iter().enumerate() {
+                            let r = [pi[0] - (pj[0] + shift[0]), pi[1] - (pj[1] + shift[1])];
+                            let r2 = r[0] * r[0] + r[1] * r[1];
+                            // kept < candidates ≤ STENCIL_BUFFER (a power of two).
+                            js[kept & (STENCIL_BUFFER - 1)] = a + k as u32;
+                            rs[kept & (STENCIL_BUFFER - 1)] = r;
+                            kept += (r2 < this.support2) as usize;
+                        }
                     }
-                    let c = base + col as usize;
-                    for j in self.start[c] as usize..self.start[c + 1] as usize {
-                        let pj = pos[j];
-                        let r = [pi[0] - (pj[0] + shift_x), pi[1] - (pj[1] + shift_y)];
-                        let r2 = r[0] * r[0] + r[1] * r[1];
-                        if r2 < self.support2 {
-                            f(j, r, r2);
+                    chunk.j.extend_from_slice(&js[..kept]);
+                    chunk.r.extend_from_slice(&rs[..kept]);
+                } else {
+                    for &(a, b, shift) in runs {
+                        for (k, pj) in pos[a as usize..b as usize].iter().enumerate() {
+                            let r = [pi[0] - (pj[0] + shift[0]), pi[1] - (pj[1] + shift[1])];
+                            if r[0] * r[0] + r[1] * r[1] < this.support2 {
+                                chunk.j.push(a + k as u32);
+                                chunk.r.push(r);
+                            }
                         }
                     }
                 }
+                chunk.offsets.push(chunk.j.len() as u32);
+            }
+        });
+        self.pairs = chunks;
+        self.listed = n;
+    }
+
+    /// Number of listed pairs (each ordered pair once, self-pairs included).
+    pub fn pair_count(&self) -> usize {
+        self.pairs.iter().map(|c| c.j.len()).sum()
+    }
+
+    /// Calls `f(j, r_ij, |r_ij|²)` for every particle j within the support of
+    /// particle i (itself included, with r = 0), r_ij = r_i − r_j with periodic
+    /// images resolved, in cell order, from the list of the last
+    /// [`CellList::build_pairs`].
+    #[inline(always)]
+    pub fn for_each_neighbour<F: FnMut(usize, [f64; 2], f64)>(&self, i: usize, mut f: F) {
+        debug_assert!(i < self.listed, "particle {i} is not in the pair list");
+        let chunk = &self.pairs[i / PAIR_CHUNK];
+        let k = i % PAIR_CHUNK;
+        let (a, b) = (chunk.offsets[k] as usize, chunk.offsets[k + 1] as usize);
+        for (&j, &r) in chunk.j[a..b].iter().zip(&chunk.r[a..b]) {
+            f(j as usize, r, r[0] * r[0] + r[1] * r[1]);
+        }
+    }
+
+    /// [`CellList::for_each_neighbour`] with a kernel quantity: `weight(j, |r_ij|²)`
+    /// is first evaluated for a block of neighbours in a loop of its own, which
+    /// the compiler vectorises (the square roots and divisions of a kernel are
+    /// what a pair costs), then `f(j, r_ij, |r_ij|², weight)` runs in cell order.
+    #[inline(always)]
+    pub fn for_each_neighbour_weighted<T, W, F>(&self, i: usize, weight: W, mut f: F)
+    where
+        T: Copy + Default,
+        W: Fn(usize, f64) -> T,
+        F: FnMut(usize, [f64; 2], f64, T),
+    {
+        debug_assert!(i < self.listed, "particle {i} is not in the pair list");
+        let chunk = &self.pairs[i / PAIR_CHUNK];
+        let k = i % PAIR_CHUNK;
+        let (a, b) = (chunk.offsets[k] as usize, chunk.offsets[k + 1] as usize);
+        let mut weights = [T::default(); WEIGHT_BLOCK];
+        for (js, rs) in chunk.j[a..b]
+            .chunks(WEIGHT_BLOCK)
+            .zip(chunk.r[a..b].chunks(WEIGHT_BLOCK))
+        {
+            weigh(&weight, js, rs, &mut weights);
+            for ((&j, &r), &w) in js.iter().zip(rs).zip(&weights) {
+                f(j as usize, r, r[0] * r[0] + r[1] * r[1], w);
             }
         }
     }
@@ -215,6 +341,38 @@ impl CellList {
     }
 }
 
+/// `out[k] = weight(js[k], |rs[k]|²)`. With AVX2 (detected at run time) the
+/// loop runs four pairs per instruction; IEEE square roots and divisions give
+/// the same bits in any lane width, so results do not depend on the machine.
+#[inline(always)]
+fn weigh<T, W: Fn(usize, f64) -> T>(weight: &W, js: &[u32], rs: &[[f64; 2]], out: &mut [T]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, checked just above.
+        unsafe { weigh_avx2(weight, js, rs, out) };
+        return;
+    }
+    weigh_portable(weight, js, rs, out);
+}
+
+#[inline(always)]
+fn weigh_portable<T, W: Fn(usize, f64) -> T>(
+    weight: &W,
+    js: &[u32],
+    rs: &[[f64; 2]],
+    out: &mut [T],
+) {
+    for ((w, &j), r) in out.iter_mut().zip(js).zip(rs) {
+        *w = weight(j as usize, r[0] * r[0] + r[1] * r[1]);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn weigh_avx2<T, W: Fn(usize, f64) -> T>(weight: &W, js: &[u32], rs: &[[f64; 2]], out: &mut [T]) {
+    weigh_portable(weight, js, rs, out);
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -259,9 +417,10 @@ mod tests {
         let order = cells.sort_order(&pos);
         let sorted: Vec<[f64; 2]> = order.iter().map(|&o| pos[o as usize]).collect();
         assert!(cells.check_sorted(&sorted));
+        cells.build_pairs(&sorted);
         for i in 0..sorted.len() {
             let mut found = Vec::new();
-            cells.for_each_neighbour(&sorted, sorted[i], |j, _, _| found.push(j));
+            cells.for_each_neighbour(i, |j, _, _| found.push(j));
             found.sort();
             assert_eq!(found, brute(&sorted, i, support, period), "particle {i}");
             let mut within = Vec::new();

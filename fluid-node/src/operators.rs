@@ -52,7 +52,6 @@ pub fn renormalisation_over<K: Kernel>(
     walls: Walls,
     out: &mut [Renorm],
 ) -> usize {
-    let pos = &particles.pos;
     out.par_iter_mut()
         .enumerate()
         .map(|(i, b)| {
@@ -62,16 +61,20 @@ pub fn renormalisation_over<K: Kernel>(
             }
             // A = −Σ V_j F r r ᵀ (positive definite for a radial kernel, F < 0).
             let mut a = [0.0; 3];
-            cells.for_each_neighbour(pos, pos[i], |j, r, r2| {
-                if walls == Walls::Excluded && particles.kind[j] == Kind::Wall {
-                    return;
-                }
-                let v = particles.mass[j] / particles.rho[j];
-                let f = -v * k.grad_factor(r2.sqrt());
-                a[0] += f * r[0] * r[0];
-                a[1] += f * r[0] * r[1];
-                a[2] += f * r[1] * r[1];
-            });
+            cells.for_each_neighbour_weighted(
+                i,
+                |_, r2| k.grad_factor(r2.sqrt()),
+                |j, r, _r2, g| {
+                    if walls == Walls::Excluded && particles.kind[j] == Kind::Wall {
+                        return;
+                    }
+                    let v = particles.mass[j] / particles.rho[j];
+                    let f = -v * g;
+                    a[0] += f * r[0] * r[0];
+                    a[1] += f * r[0] * r[1];
+                    a[2] += f * r[1] * r[1];
+                },
+            );
             let det = a[0] * a[2] - a[1] * a[1];
             let half_trace = 0.5 * (a[0] + a[2]);
             let disc = (half_trace * half_trace - det).max(0.0).sqrt();
@@ -109,7 +112,6 @@ pub fn divergence_over<K: Kernel>(
     walls: Walls,
     out: &mut [f64],
 ) {
-    let pos = &particles.pos;
     out.par_iter_mut().enumerate().for_each(|(i, d)| {
         *d = 0.0;
         if particles.kind[i] != Kind::Fluid {
@@ -118,17 +120,21 @@ pub fn divergence_over<K: Kernel>(
         let ui = vel[i];
         // Σ_j V_j (u_j − u_i) ⊗ ∇W_ij, contracted with B_i at the end.
         let mut m = [0.0; 4];
-        cells.for_each_neighbour(pos, pos[i], |j, r, r2| {
-            if walls == Walls::Excluded && particles.kind[j] == Kind::Wall {
-                return;
-            }
-            let f = particles.mass[j] / particles.rho[j] * k.grad_factor(r2.sqrt());
-            let du = [vel[j][0] - ui[0], vel[j][1] - ui[1]];
-            m[0] += du[0] * f * r[0];
-            m[1] += du[0] * f * r[1];
-            m[2] += du[1] * f * r[0];
-            m[3] += du[1] * f * r[1];
-        });
+        cells.for_each_neighbour_weighted(
+            i,
+            |_, r2| k.grad_factor(r2.sqrt()),
+            |j, r, _r2, g| {
+                if walls == Walls::Excluded && particles.kind[j] == Kind::Wall {
+                    return;
+                }
+                let f = particles.mass[j] / particles.rho[j] * g;
+                let du = [vel[j][0] - ui[0], vel[j][1] - ui[1]];
+                m[0] += du[0] * f * r[0];
+                m[1] += du[0] * f * r[1];
+                m[2] += du[1] * f * r[0];
+                m[3] += du[1] * f * r[1];
+            },
+        );
         let b = &renorm[i];
         *d = m[0] * b[0] + m[1] * b[1] + m[2] * b[1] + m[3] * b[2];
     });
@@ -143,19 +149,22 @@ pub fn gradient<K: Kernel>(
     renorm: &[Renorm],
     out: &mut [[f64; 2]],
 ) {
-    let pos = &particles.pos;
     out.par_iter_mut().enumerate().for_each(|(i, g)| {
         *g = [0.0; 2];
         if particles.kind[i] != Kind::Fluid {
             return;
         }
         let mut s = [0.0; 2];
-        cells.for_each_neighbour(pos, pos[i], |j, r, r2| {
-            let f = particles.mass[j] / particles.rho[j] * k.grad_factor(r2.sqrt());
-            let d = field[j] - field[i];
-            s[0] += d * f * r[0];
-            s[1] += d * f * r[1];
-        });
+        cells.for_each_neighbour_weighted(
+            i,
+            |_, r2| k.grad_factor(r2.sqrt()),
+            |j, r, _r2, g| {
+                let f = particles.mass[j] / particles.rho[j] * g;
+                let d = field[j] - field[i];
+                s[0] += d * f * r[0];
+                s[1] += d * f * r[1];
+            },
+        );
         *g = apply(&renorm[i], s);
     });
 }
@@ -169,7 +178,6 @@ pub fn velocity_gradient<K: Kernel>(
     renorm: &[Renorm],
     out: &mut [[f64; 4]],
 ) {
-    let pos = &particles.pos;
     out.par_iter_mut().enumerate().for_each(|(i, g)| {
         *g = [0.0; 4];
         if particles.kind[i] != Kind::Fluid {
@@ -177,15 +185,19 @@ pub fn velocity_gradient<K: Kernel>(
         }
         let mut su = [0.0; 2];
         let mut sv = [0.0; 2];
-        cells.for_each_neighbour(pos, pos[i], |j, r, r2| {
-            let f = particles.mass[j] / particles.rho[j] * k.grad_factor(r2.sqrt());
-            let du = vel[j][0] - vel[i][0];
-            let dv = vel[j][1] - vel[i][1];
-            su[0] += du * f * r[0];
-            su[1] += du * f * r[1];
-            sv[0] += dv * f * r[0];
-            sv[1] += dv * f * r[1];
-        });
+        cells.for_each_neighbour_weighted(
+            i,
+            |_, r2| k.grad_factor(r2.sqrt()),
+            |j, r, _r2, g| {
+                let f = particles.mass[j] / particles.rho[j] * g;
+                let du = vel[j][0] - vel[i][0];
+                let dv = vel[j][1] - vel[i][1];
+                su[0] += du * f * r[0];
+                su[1] += du * f * r[1];
+                sv[0] += dv * f * r[0];
+                sv[1] += dv * f * r[1];
+            },
+        );
         let gu = apply(&renorm[i], su);
         let gv = apply(&renorm[i], sv);
         *g = [gu[0], gu[1], gv[0], gv[1]];
@@ -208,7 +220,6 @@ pub fn viscous_acceleration<K: Kernel>(
     nu: f64,
     out: &mut [[f64; 2]],
 ) {
-    let pos = &particles.pos;
     let vel = &particles.vel;
     let eta2 = 0.01 * k.h() * k.h();
     out.par_iter_mut().enumerate().for_each(|(i, a)| {
@@ -218,17 +229,21 @@ pub fn viscous_acceleration<K: Kernel>(
         }
         let (ui, rhoi) = (vel[i], particles.rho[i]);
         let mut s = [0.0; 2];
-        cells.for_each_neighbour(pos, pos[i], |j, _r, r2| {
-            let uj = if particles.kind[j] == Kind::Fluid {
-                vel[j]
-            } else {
-                wall_vel[j]
-            };
-            let c = particles.mass[j] * 4.0 * nu * k.grad_factor(r2.sqrt()) * r2
-                / ((rhoi + particles.rho[j]) * (r2 + eta2));
-            s[0] += c * (ui[0] - uj[0]);
-            s[1] += c * (ui[1] - uj[1]);
-        });
+        cells.for_each_neighbour_weighted(
+            i,
+            |_, r2| k.grad_factor(r2.sqrt()),
+            |j, _r, r2, g| {
+                let uj = if particles.kind[j] == Kind::Fluid {
+                    vel[j]
+                } else {
+                    wall_vel[j]
+                };
+                let c = particles.mass[j] * 4.0 * nu * g * r2
+                    / ((rhoi + particles.rho[j]) * (r2 + eta2));
+                s[0] += c * (ui[0] - uj[0]);
+                s[1] += c * (ui[1] - uj[1]);
+            },
+        );
         *a = s;
     });
 }
@@ -247,7 +262,6 @@ pub fn wall_extrapolation<K: Kernel>(
     wall_vel: &mut [[f64; 2]],
     wall_p: Option<&mut [f64]>,
 ) {
-    let pos = &particles.pos;
     let kind = &particles.kind;
     let compute = |i: usize| -> ([f64; 2], f64) {
         if kind[i] == Kind::Fluid {
@@ -256,18 +270,21 @@ pub fn wall_extrapolation<K: Kernel>(
         let mut sw = 0.0;
         let mut su = [0.0; 2];
         let mut sp = 0.0;
-        cells.for_each_neighbour(pos, pos[i], |j, r, r2| {
-            if kind[j] != Kind::Fluid {
-                return;
-            }
-            let w = k.w(r2.sqrt());
-            sw += w;
-            su[0] += particles.vel[j][0] * w;
-            su[1] += particles.vel[j][1] * w;
-            sp += (particles.p[j]
-                + particles.rho[j] * (body_force[0] * r[0] + body_force[1] * r[1]))
-                * w;
-        });
+        cells.for_each_neighbour_weighted(
+            i,
+            |_, r2| k.w(r2.sqrt()),
+            |j, r, _r2, w| {
+                if kind[j] != Kind::Fluid {
+                    return;
+                }
+                sw += w;
+                su[0] += particles.vel[j][0] * w;
+                su[1] += particles.vel[j][1] * w;
+                sp += (particles.p[j]
+                    + particles.rho[j] * (body_force[0] * r[0] + body_force[1] * r[1]))
+                    * w;
+            },
+        );
         let uw = particles.vel[i];
         if sw <= 0.0 {
             return (uw, 0.0);
@@ -305,15 +322,16 @@ pub fn summation_density<K: Kernel>(
     particles: &Particles,
     out: &mut [f64],
 ) {
-    let pos = &particles.pos;
     out.par_iter_mut().enumerate().for_each(|(i, rho)| {
         if particles.kind[i] != Kind::Fluid {
             return;
         }
         let mut s = 0.0;
-        cells.for_each_neighbour(pos, pos[i], |j, _r, r2| {
-            s += particles.mass[j] * k.w(r2.sqrt())
-        });
+        cells.for_each_neighbour_weighted(
+            i,
+            |_, r2| k.w(r2.sqrt()),
+            |j, _r, _r2, w| s += particles.mass[j] * w,
+        );
         *rho = s;
     });
 }

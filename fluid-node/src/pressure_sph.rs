@@ -220,7 +220,7 @@ impl SphPressure {
         // Fluid neighbours j ≠ i of particle i, with |r_ij|² computed the same
         // way from both ends of the pair.
         let fluid_pairs = |i: usize, f: &mut dyn FnMut(usize, f64)| {
-            cells.for_each_neighbour(pos, pos[i], |j, _, _| {
+            cells.for_each_neighbour(i, |j, _, _| {
                 if j != i && row_of[j] != NO_ROW {
                     let r2 = walls.pair_distance2(pos, DIRECT, i, j);
                     if r2 < cutoff2 {
@@ -520,8 +520,6 @@ impl SphPressure {
     /// plus ρ0 g·r_wf for a body force g (Adami et al. 2012, eq. 27); 0 where
     /// no fluid particle is in reach.
     fn pressure_field<K: Kernel>(&self, k: &K, input: &ProjectionInput, p: &mut [f64]) {
-        let particles = input.particles;
-        let pos = &particles.pos;
         let (x, row_of) = (&self.krylov.x, &self.row_of);
         let g = self.body_force;
         let rho0 = input.rho0;
@@ -531,13 +529,16 @@ impl SphPressure {
                 return;
             }
             let (mut sw, mut sp) = (0.0, 0.0);
-            input.cells.for_each_neighbour(pos, pos[i], |j, r, r2| {
-                if row_of[j] != NO_ROW {
-                    let w = k.w(r2.sqrt());
-                    sw += w;
-                    sp += (x[row_of[j] as usize] + rho0 * (g[0] * r[0] + g[1] * r[1])) * w;
-                }
-            });
+            input.cells.for_each_neighbour_weighted(
+                i,
+                |_, r2| k.w(r2.sqrt()),
+                |j, r, _r2, w| {
+                    if row_of[j] != NO_ROW {
+                        sw += w;
+                        sp += (x[row_of[j] as usize] + rho0 * (g[0] * r[0] + g[1] * r[1])) * w;
+                    }
+                },
+            );
             *p = if sw > 0.0 { sp / sw } else { 0.0 };
         });
     }
@@ -981,8 +982,7 @@ mod tests {
                 p.pos[i] = [x, y];
             }
         }
-        let order = sim.cells.sort_order(&sim.particles.pos);
-        sim.particles.permute(&order);
+        sim.refresh_neighbours();
         let solver = assembled(&sim);
         assert!(solver.particle_of.len() > 300);
         assert_symmetric_with_constant_null_space(&solver.matrix);

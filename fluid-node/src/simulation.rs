@@ -111,6 +111,7 @@ struct Scratch {
     shift: Vec<[f64; 2]>,
     pressure: Vec<f64>,
     renorm_source: Vec<Renorm>,
+    p_over_rho2: Vec<f64>,
 }
 
 impl Simulation {
@@ -181,6 +182,7 @@ impl Simulation {
         let mut cells = CellList::new(lo, hi, kernel.support(), geometry.period);
         let order = cells.sort_order(&particles.pos);
         particles.permute(&order);
+        cells.build_pairs(&particles.pos);
         let nu = config.fluid.viscosity();
         let integrator = match config.solver.scheme {
             Scheme::Wcsph => {
@@ -374,10 +376,11 @@ impl Simulation {
         self.sort();
     }
 
-    /// Re-bins and re-sorts the particles by cell.
+    /// Re-bins and re-sorts the particles by cell and lists their neighbours.
     fn sort(&mut self) {
         let order = self.cells.sort_order(&self.particles.pos);
         self.particles.permute(&order);
+        self.cells.build_pairs(&self.particles.pos);
     }
 
     fn wcsph_rates(&mut self, eos: &Tait, clock: &mut Instant) {
@@ -424,6 +427,7 @@ impl Simulation {
                 self.nu,
                 body_force,
                 delta_h_c0,
+                &mut self.scratch.p_over_rho2,
             );
             lap(clock, &mut self.timing.forces);
         });
@@ -599,22 +603,24 @@ impl Simulation {
             if p.kind[i] != Kind::Fluid || !in_any_box(&boxes, p.pos[i]) {
                 continue;
             }
-            self.cells
-                .for_each_neighbour(&p.pos, p.pos[i], |j, _r, r2| {
+            self.cells.for_each_neighbour_weighted(
+                i,
+                |_, r2| k.grad_factor(r2.sqrt()),
+                |j, _r, r2, g| {
                     if p.kind[j] != Kind::Body {
                         return;
                     }
                     let Some((b, _)) = self.bodies.owner(p.id[j]) else {
                         return;
                     };
-                    let c = p.mass[j] * 4.0 * nu * k.grad_factor(r2.sqrt()) * r2
-                        / ((p.rho[i] + p.rho[j]) * (r2 + eta2));
+                    let c = p.mass[j] * 4.0 * nu * g * r2 / ((p.rho[i] + p.rho[j]) * (r2 + eta2));
                     let on_fluid = [
                         p.mass[i] * c * (p.vel[i][0] - p.vel[j][0]),
                         p.mass[i] * c * (p.vel[i][1] - p.vel[j][1]),
                     ];
                     out[b].push((p.pos[j], [-on_fluid[0], -on_fluid[1]], p.vel[j]));
-                });
+                },
+            );
         }
         out
     }
@@ -916,16 +922,22 @@ impl Simulation {
                     return;
                 }
                 let mut grad_c = [0.0; 2];
-                cells.for_each_neighbour(&p.pos, p.pos[i], |j, r, r2| {
-                    if j == i {
-                        return;
-                    }
-                    let rr = r2.sqrt();
-                    let ratio = k.w(rr) / w_dx;
-                    let f = p.mass[j] / p.rho[j] * (1.0 + 0.2 * ratio.powi(4)) * k.grad_factor(rr);
-                    grad_c[0] += f * r[0];
-                    grad_c[1] += f * r[1];
-                });
+                cells.for_each_neighbour_weighted(
+                    i,
+                    |_, r2| {
+                        let rr = r2.sqrt();
+                        [k.w(rr), k.grad_factor(rr)]
+                    },
+                    |j, r, _r2, wf| {
+                        if j == i {
+                            return;
+                        }
+                        let ratio = wf[0] / w_dx;
+                        let f = p.mass[j] / p.rho[j] * (1.0 + 0.2 * ratio.powi(4)) * wf[1];
+                        grad_c[0] += f * r[0];
+                        grad_c[1] += f * r[1];
+                    },
+                );
                 let speed = p.vel[i][0].hypot(p.vel[i][1]);
                 let scale = -coefficient * h * speed * dt;
                 let mut delta = [scale * grad_c[0], scale * grad_c[1]];
@@ -1016,10 +1028,13 @@ impl Simulation {
                 .filter(|&i| p.kind[i] == Kind::Fluid)
                 .map(|i| {
                     let mut sum = 0.0;
-                    self.cells
-                        .for_each_neighbour(&p.pos, p.pos[i], |j, _r, r2| {
-                            sum += p.mass[j] / p.rho[j] * k.w(r2.sqrt());
-                        });
+                    self.cells.for_each_neighbour_weighted(
+                        i,
+                        |_, r2| k.w(r2.sqrt()),
+                        |j, _r, _r2, w| {
+                            sum += p.mass[j] / p.rho[j] * w;
+                        },
+                    );
                     sum
                 })
                 .collect()

@@ -43,6 +43,9 @@ impl Tait {
 /// pass over the pairs: momentum (pressure, thesis eq. 4.0.19 with its minus
 /// sign; Morris viscosity; body force) and continuity (thesis eq. 4.0.14) with
 /// the Molteni & Colagrossi 2009 δ-SPH diffusion when `delta > 0`.
+/// `wall_vel` is the velocity each particle shows in the viscous term (the
+/// fluid's own at fluid particles, as [`crate::operators::wall_extrapolation`]
+/// leaves it); `p_over_rho2` is a work array for p/ρ² per particle.
 #[allow(clippy::too_many_arguments)]
 pub fn rates<K: Kernel>(
     k: &K,
@@ -52,16 +55,21 @@ pub fn rates<K: Kernel>(
     nu: f64,
     body_force: [f64; 2],
     delta_h_c0: f64,
+    p_over_rho2: &mut Vec<f64>,
 ) {
     let eta2 = 0.01 * k.h() * k.h();
-    let (pos, vel, rho, p, mass, kind) = (
-        &particles.pos,
+    p_over_rho2.resize(particles.len(), 0.0);
+    p_over_rho2
+        .par_iter_mut()
+        .zip(particles.p.par_iter().zip(particles.rho.par_iter()))
+        .for_each(|(t, (&p, &rho))| *t = p / (rho * rho));
+    let (vel, rho, mass, kind) = (
         &particles.vel,
         &particles.rho,
-        &particles.p,
         &particles.mass,
         &particles.kind,
     );
+    let p_over_rho2 = &*p_over_rho2;
     particles
         .acc
         .par_iter_mut()
@@ -74,33 +82,32 @@ pub fn rates<K: Kernel>(
                 return;
             }
             let (ui, rhoi) = (vel[i], rho[i]);
-            let pi_term = p[i] / (rhoi * rhoi);
+            let pi_term = p_over_rho2[i];
             let mut a = body_force;
             let mut d = 0.0;
-            cells.for_each_neighbour(pos, pos[i], |j, r, r2| {
-                if j == i {
-                    return;
-                }
-                let f = k.grad_factor(r2.sqrt());
-                let mj = mass[j];
-                let rhoj = rho[j];
-                let pressure = -mj * (pi_term + p[j] / (rhoj * rhoj)) * f;
-                let uj = if kind[j] == Kind::Fluid {
-                    vel[j]
-                } else {
-                    wall_vel[j]
-                };
-                let visc = mj * 4.0 * nu * f * r2 / ((rhoi + rhoj) * (r2 + eta2));
-                a[0] += pressure * r[0] + visc * (ui[0] - uj[0]);
-                a[1] += pressure * r[1] + visc * (ui[1] - uj[1]);
-                // Continuity with the prescribed wall velocity (no penetration).
-                let uw = vel[j];
-                d += mj * f * ((ui[0] - uw[0]) * r[0] + (ui[1] - uw[1]) * r[1]);
-                if delta_h_c0 > 0.0 {
-                    // 2 (ρ_j − ρ_i) r_ji·∇_iW / r² V_j = −2 (ρ_j − ρ_i) F V_j.
-                    d -= delta_h_c0 * 2.0 * (rhoj - rhoi) * f * mj / rhoj;
-                }
-            });
+            cells.for_each_neighbour_weighted(
+                i,
+                |_, r2| k.grad_factor(r2.sqrt()),
+                |j, r, r2, f| {
+                    if j == i {
+                        return;
+                    }
+                    let mj = mass[j];
+                    let rhoj = rho[j];
+                    let pressure = -mj * (pi_term + p_over_rho2[j]) * f;
+                    let uj = wall_vel[j];
+                    let visc = mj * 4.0 * nu * f * r2 / ((rhoi + rhoj) * (r2 + eta2));
+                    a[0] += pressure * r[0] + visc * (ui[0] - uj[0]);
+                    a[1] += pressure * r[1] + visc * (ui[1] - uj[1]);
+                    // Continuity with the prescribed wall velocity (no penetration).
+                    let uw = vel[j];
+                    d += mj * f * ((ui[0] - uw[0]) * r[0] + (ui[1] - uw[1]) * r[1]);
+                    if delta_h_c0 > 0.0 {
+                        // 2 (ρ_j − ρ_i) r_ji·∇_iW / r² V_j = −2 (ρ_j − ρ_i) F V_j.
+                        d -= delta_h_c0 * 2.0 * (rhoj - rhoi) * f * mj / rhoj;
+                    }
+                },
+            );
             *acc = a;
             *drho = d;
         });
