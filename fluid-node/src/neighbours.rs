@@ -25,6 +25,11 @@ pub struct CellList {
     pairs: Vec<PairChunk>,
     /// Particle count of the pair list.
     listed: usize,
+    /// Work arrays of [`CellList::sort_order`]: cell of each particle, next
+    /// free slot of each cell, and the order itself.
+    keys: Vec<u32>,
+    next_slot: Vec<u32>,
+    order: Vec<u32>,
 }
 
 /// Particles per chunk of the pair list.
@@ -79,45 +84,52 @@ impl CellList {
             support2: support * support,
             pairs: Vec::new(),
             listed: 0,
+            keys: Vec::new(),
+            next_slot: Vec::new(),
+            order: Vec::new(),
         }
     }
 
     /// Cell of a position (clamped into the grid).
     #[inline(always)]
     fn cell_of(&self, p: [f64; 2]) -> (usize, usize) {
-        let cx = ((p[0] - self.origin[0]) / self.cell[0]).floor();
-        let cy = ((p[1] - self.origin[1]) / self.cell[1]).floor();
-        let cx = (cx.max(0.0) as usize).min(self.n[0] - 1);
-        let cy = (cy.max(0.0) as usize).min(self.n[1] - 1);
+        // Truncation equals floor once negative values are clamped to 0.
+        let cx = ((p[0] - self.origin[0]) / self.cell[0]).max(0.0);
+        let cy = ((p[1] - self.origin[1]) / self.cell[1]).max(0.0);
+        let cx = (cx as usize).min(self.n[0] - 1);
+        let cy = (cy as usize).min(self.n[1] - 1);
         (cx, cy)
     }
 
     /// Bins `pos` and returns the order that sorts particles by cell
     /// (new index i holds old particle order[i]); stable, so deterministic.
-    pub fn sort_order(&mut self, pos: &[[f64; 2]]) -> Vec<u32> {
-        let keys: Vec<u32> = pos
-            .par_iter()
-            .map(|&p| {
-                let (cx, cy) = self.cell_of(p);
-                (cy * self.n[0] + cx) as u32
-            })
-            .collect();
+    /// Reuses its arrays from call to call.
+    pub fn sort_order(&mut self, pos: &[[f64; 2]]) -> &[u32] {
+        let mut keys = std::mem::take(&mut self.keys);
+        keys.clear();
+        keys.par_extend(pos.par_iter().map(|&p| {
+            let (cx, cy) = self.cell_of(p);
+            (cy * self.n[0] + cx) as u32
+        }));
         let ncell = self.n[0] * self.n[1];
-        let mut count = vec![0u32; ncell + 1];
+        self.start.fill(0);
         for &k in &keys {
-            count[k as usize + 1] += 1;
+            self.start[k as usize + 1] += 1;
         }
         for c in 0..ncell {
-            count[c + 1] += count[c];
+            self.start[c + 1] += self.start[c];
         }
-        self.start.copy_from_slice(&count);
-        let mut order = vec![0u32; pos.len()];
+        let next = &mut self.next_slot;
+        next.clear();
+        next.extend_from_slice(&self.start[..ncell]);
+        self.order.resize(pos.len(), 0);
         for (i, &k) in keys.iter().enumerate() {
-            let slot = &mut count[k as usize];
-            order[*slot as usize] = i as u32;
+            let slot = &mut next[k as usize];
+            self.order[*slot as usize] = i as u32;
             *slot += 1;
         }
-        order
+        self.keys = keys;
+        &self.order
     }
 
     /// True when `pos` is in cell order (as after [`CellList::sort_order`]).
@@ -191,9 +203,18 @@ impl CellList {
         chunks.resize_with(n.div_ceil(PAIR_CHUNK), PairChunk::default);
         let this = &*self;
         chunks.par_iter_mut().enumerate().for_each(|(c, chunk)| {
+            // Room for what the chunk held last time and an eighth more, so
+            // that the list does not keep the slack of doubling.
+            let want = chunk.j.len() + chunk.j.len() / 8;
             chunk.offsets.clear();
             chunk.j.clear();
             chunk.r.clear();
+            if chunk.j.capacity() > want + want / 4 {
+                chunk.j.shrink_to(want);
+                chunk.r.shrink_to(want);
+            }
+            chunk.j.reserve_exact(want);
+            chunk.r.reserve_exact(want);
             chunk.offsets.push(0);
             // Candidates of one particle, every one written and kept by
             // advancing the end only when in the support (no branch to mispredict).
@@ -414,7 +435,7 @@ mod tests {
             .collect();
         let support = 0.11;
         let mut cells = CellList::new([0.0, 0.0], [1.0, 0.8], support, period);
-        let order = cells.sort_order(&pos);
+        let order = cells.sort_order(&pos).to_vec();
         let sorted: Vec<[f64; 2]> = order.iter().map(|&o| pos[o as usize]).collect();
         assert!(cells.check_sorted(&sorted));
         cells.build_pairs(&sorted);

@@ -1,5 +1,7 @@
 //! Particle storage: struct of arrays, every array in the same (cell-sorted) order.
 
+use rayon::prelude::*;
+
 /// What a particle is. Fluid particles move with the flow; the others carry a
 /// prescribed velocity and fill the kernel support near walls and bodies.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -44,6 +46,17 @@ pub struct Particles {
     pub kind: Vec<Kind>,
     /// Stable particle id (creation order); fixes the order of the state hash.
     pub id: Vec<u32>,
+    /// Spare arrays that [`Particles::permute`] gathers into.
+    buffers: PermuteBuffers,
+}
+
+/// One spare array per element type, swapped with each array it reorders.
+#[derive(Debug, Clone, Default)]
+struct PermuteBuffers {
+    vector: Vec<[f64; 2]>,
+    scalar: Vec<f64>,
+    kind: Vec<Kind>,
+    id: Vec<u32>,
 }
 
 impl Particles {
@@ -76,20 +89,23 @@ impl Particles {
     }
 
     /// Reorders every array so that new index `i` holds old particle `order[i]`.
+    /// Gathers into the buffers of the last call, so that a step allocates nothing.
     pub fn permute(&mut self, order: &[u32]) {
-        fn gather<T: Copy>(v: &mut Vec<T>, order: &[u32]) {
-            let next: Vec<T> = order.iter().map(|&o| v[o as usize]).collect();
-            *v = next;
+        fn gather<T: Copy + Send + Sync>(v: &mut Vec<T>, order: &[u32], buffer: &mut Vec<T>) {
+            buffer.clear();
+            buffer.par_extend(order.par_iter().map(|&o| v[o as usize]));
+            std::mem::swap(v, buffer);
         }
-        gather(&mut self.pos, order);
-        gather(&mut self.vel, order);
-        gather(&mut self.rho, order);
-        gather(&mut self.p, order);
-        gather(&mut self.mass, order);
-        gather(&mut self.acc, order);
-        gather(&mut self.drho, order);
-        gather(&mut self.kind, order);
-        gather(&mut self.id, order);
+        let b = &mut self.buffers;
+        gather(&mut self.pos, order, &mut b.vector);
+        gather(&mut self.vel, order, &mut b.vector);
+        gather(&mut self.acc, order, &mut b.vector);
+        gather(&mut self.rho, order, &mut b.scalar);
+        gather(&mut self.p, order, &mut b.scalar);
+        gather(&mut self.mass, order, &mut b.scalar);
+        gather(&mut self.drho, order, &mut b.scalar);
+        gather(&mut self.kind, order, &mut b.kind);
+        gather(&mut self.id, order, &mut b.id);
     }
 
     /// Indices of the particles in id order.

@@ -180,8 +180,7 @@ impl Simulation {
         }
         let (lo, hi) = geometry.particle_bounds(dx);
         let mut cells = CellList::new(lo, hi, kernel.support(), geometry.period);
-        let order = cells.sort_order(&particles.pos);
-        particles.permute(&order);
+        particles.permute(cells.sort_order(&particles.pos));
         cells.build_pairs(&particles.pos);
         let nu = config.fluid.viscosity();
         let integrator = match config.solver.scheme {
@@ -378,8 +377,8 @@ impl Simulation {
 
     /// Re-bins and re-sorts the particles by cell and lists their neighbours.
     fn sort(&mut self) {
-        let order = self.cells.sort_order(&self.particles.pos);
-        self.particles.permute(&order);
+        self.particles
+            .permute(self.cells.sort_order(&self.particles.pos));
         self.cells.build_pairs(&self.particles.pos);
     }
 
