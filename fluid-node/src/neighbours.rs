@@ -1,6 +1,9 @@
-//! Cell-linked list: particles binned into square cells of the support radius
-//! and sorted by cell, so that the 3×3 cell stencil of a particle is three
-//! contiguous runs of memory (or up to nine with periodic images). After each
+//! Cell-linked list: particles binned into square cells of half the support
+//! radius and sorted by cell, so that the 5×5 cell stencil of a particle is
+//! five contiguous runs of memory (or up to 25 with periodic images): 6.25 h'²
+//! of candidates for the π h'² of the support h', where 3×3 cells of the
+//! support radius give 9 h'² (61 candidates for 21 neighbours at h = 1.3 dx,
+//! against 42 with half cells). After each
 //! sort the pairs within the support are listed once, in cell order, and
 //! every pass over the pairs of that step reads the list.
 
@@ -47,30 +50,38 @@ struct PairChunk {
 }
 
 /// Candidates of one particle that the branch-free filter of
-/// [`CellList::build_pairs`] takes (a power of two; 9 cells hold about 61 on a
-/// lattice with h = 1.3 dx); more take a slower path.
-const STENCIL_BUFFER: usize = 256;
+/// [`CellList::build_pairs`] takes (a power of two; the 5×5 cells hold about
+/// 42 on a lattice with h = 1.3 dx); more take a slower path.
+const STENCIL_BUFFER: usize = 128;
 
 /// Neighbours whose kernel quantities are evaluated together (about 21 per
 /// particle on a lattice with h = 1.3 dx).
 const WEIGHT_BLOCK: usize = 32;
 
-/// At most nine runs of candidate particles (first, end, image shift of r_j).
-type Stencil = ([(u32, u32, [f64; 2]); 9], usize);
+/// Cells per support radius along each axis.
+const CELLS_PER_SUPPORT: usize = 2;
+
+/// At most (2·CELLS_PER_SUPPORT + 1)² runs of candidate particles (first,
+/// end, image shift of r_j).
+type Stencil = ([(u32, u32, [f64; 2]); STENCIL_RUNS], usize);
+
+const STENCIL_RUNS: usize = (2 * CELLS_PER_SUPPORT + 1) * (2 * CELLS_PER_SUPPORT + 1);
 
 impl CellList {
-    /// A binning of `[lo, hi]` with cells at least `support` wide. A periodic
-    /// axis must span exactly its period from `lo`, and hold at least 3 cells.
+    /// A binning of `[lo, hi]` with cells at least half the `support` wide. A
+    /// periodic axis must span exactly its period from `lo`, and at least 2.5
+    /// supports (5 cells).
     pub fn new(lo: [f64; 2], hi: [f64; 2], support: f64, period: [Option<f64>; 2]) -> Self {
         let mut n = [0usize; 2];
         let mut cell = [0.0; 2];
         for a in 0..2 {
             let len = (hi[a] - lo[a]).max(support);
-            n[a] = ((len / support).floor() as usize).max(1);
+            let width = support / CELLS_PER_SUPPORT as f64;
+            n[a] = ((len / width).floor() as usize).max(1);
             if period[a].is_some() {
                 assert!(
-                    n[a] >= 3,
-                    "periodic axis {a} needs at least 3 cells of the support radius"
+                    n[a] > 2 * CELLS_PER_SUPPORT,
+                    "periodic axis {a} needs at least 2.5 support radii"
                 );
             }
             cell[a] = len / n[a] as f64;
@@ -141,15 +152,16 @@ impl CellList {
         })
     }
 
-    /// The runs of particles in the 3×3 cells around position `pi`, with the
+    /// The runs of particles in the 5×5 cells around position `pi`, with the
     /// shift that brings a periodic image next to `pi`.
     #[inline(always)]
     fn stencil(&self, pi: [f64; 2]) -> Stencil {
-        let mut runs = [(0, 0, [0.0; 2]); 9];
+        let mut runs = [(0, 0, [0.0; 2]); STENCIL_RUNS];
+        let reach = CELLS_PER_SUPPORT as isize;
         let mut count = 0;
         let (cx, cy) = self.cell_of(pi);
         let (nx, ny) = (self.n[0] as isize, self.n[1] as isize);
-        for dy in -1isize..=1 {
+        for dy in -reach..=reach {
             let mut row = cy as isize + dy;
             let mut shift_y = 0.0;
             if row < 0 || row >= ny {
@@ -164,8 +176,8 @@ impl CellList {
             let base = row as usize * self.n[0];
             match self.period[0] {
                 None => {
-                    let lo = (cx as isize - 1).max(0) as usize;
-                    let hi = (cx as isize + 1).min(nx - 1) as usize;
+                    let lo = (cx as isize - reach).max(0) as usize;
+                    let hi = (cx as isize + reach).min(nx - 1) as usize;
                     runs[count] = (
                         self.start[base + lo],
                         self.start[base + hi + 1],
@@ -174,7 +186,7 @@ impl CellList {
                     count += 1;
                 }
                 Some(l) => {
-                    for dx in -1isize..=1 {
+                    for dx in -reach..=reach {
                         let mut col = cx as isize + dx;
                         let mut shift_x = 0.0;
                         if col < 0 {
