@@ -311,12 +311,19 @@ impl Simulation {
 
     /// Largest fluid speed.
     pub fn max_speed(&self) -> f64 {
-        let p = &self.particles;
-        (0..p.len())
-            .into_par_iter()
-            .filter(|&i| p.kind[i] == Kind::Fluid)
-            .map(|i| p.vel[i][0].hypot(p.vel[i][1]))
+        self.largest_fluid_norm(&self.particles.vel)
+    }
+
+    /// Largest |v_i| over the fluid particles, as the square root of the
+    /// largest |v_i|² (the same number as the largest root: one square root,
+    /// not a `hypot` per particle).
+    fn largest_fluid_norm(&self, v: &[[f64; 2]]) -> f64 {
+        v.par_iter()
+            .zip(self.particles.kind.par_iter())
+            .filter(|(_, kind)| **kind == Kind::Fluid)
+            .map(|(v, _)| v[0] * v[0] + v[1] * v[1])
             .reduce(|| 0.0, f64::max)
+            .sqrt()
     }
 
     /// Largest speed of a body particle.
@@ -330,12 +337,7 @@ impl Simulation {
     }
 
     fn max_acceleration(&self) -> f64 {
-        let p = &self.particles;
-        (0..p.len())
-            .into_par_iter()
-            .filter(|&i| p.kind[i] == Kind::Fluid)
-            .map(|i| p.acc[i][0].hypot(p.acc[i][1]))
-            .reduce(|| 0.0, f64::max)
+        self.largest_fluid_norm(&self.particles.acc)
     }
 
     /// Δt = min(C h/u_max, 0.125 h²/ν, 0.25 √(h/|a|max)) [, C h/c0 for WCSPH].
