@@ -276,14 +276,14 @@ fn proc_status_bytes(field: &str) -> Option<f64> {
 }
 
 /// Resets the peak resident set size to the current one (writing 5 to
-/// /proc/self/clear_refs) and returns the current one. With glibc, large
-/// blocks are first pinned to mmap, so that the memory of an earlier
-/// measurement is returned to the system and not counted against a later one.
+/// /proc/self/clear_refs) and returns the current one. With glibc, the free
+/// memory of an earlier measurement is first returned to the system
+/// (malloc_trim), so that a later one that reuses it still counts it.
 fn reset_peak_rss() -> Option<f64> {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
-    // SAFETY: mallopt only changes an allocator tunable.
+    // SAFETY: malloc_trim only releases free heap pages.
     unsafe {
-        libc::mallopt(libc::M_MMAP_THRESHOLD, 128 * 1024);
+        libc::malloc_trim(0);
     }
     std::fs::write("/proc/self/clear_refs", "5").ok()?;
     proc_status_bytes("VmRSS:")
