@@ -114,6 +114,7 @@ struct Scratch {
     pressure: Vec<f64>,
     renorm_source: Vec<Renorm>,
     density: Vec<f64>,
+    p_over_rho2: Vec<f64>,
 }
 
 impl Simulation {
@@ -182,8 +183,8 @@ impl Simulation {
         }
         let (lo, hi) = geometry.particle_bounds(dx);
         let mut cells = CellList::new(lo, hi, kernel.support(), geometry.period);
-        let order = cells.sort_order(&particles.pos);
-        particles.permute(&order);
+        particles.permute(cells.sort_order(&particles.pos));
+        cells.build_pairs(&particles.pos);
         let nu = config.fluid.viscosity();
         let integrator = match config.solver.scheme {
             Scheme::Wcsph => {
@@ -314,12 +315,29 @@ impl Simulation {
 
     /// Largest fluid speed.
     pub fn max_speed(&self) -> f64 {
-        let p = &self.particles;
-        (0..p.len())
-            .into_par_iter()
-            .filter(|&i| p.kind[i] == Kind::Fluid)
-            .map(|i| p.vel[i][0].hypot(p.vel[i][1]))
-            .reduce(|| 0.0, f64::max)
+        self.largest_fluid_norm(&self.particles.vel)
+    }
+
+    /// Largest |v_i| over the fluid particles, as the square root of the
+    /// largest |v_i|² (the same number as the largest root: one square root,
+    /// not a `hypot` per particle). NaN if any is NaN, so that the blow-up
+    /// check sees it (`f64::max` would drop it).
+    fn largest_fluid_norm(&self, v: &[[f64; 2]]) -> f64 {
+        v.par_iter()
+            .zip(self.particles.kind.par_iter())
+            .filter(|(_, kind)| **kind == Kind::Fluid)
+            .map(|(v, _)| v[0] * v[0] + v[1] * v[1])
+            .reduce(
+                || 0.0,
+                |a, b| {
+                    if a.is_nan() || b.is_nan() {
+                        f64::NAN
+                    } else {
+                        a.max(b)
+                    }
+                },
+            )
+            .sqrt()
     }
 
     /// Largest speed of a body particle.
@@ -333,12 +351,7 @@ impl Simulation {
     }
 
     fn max_acceleration(&self) -> f64 {
-        let p = &self.particles;
-        (0..p.len())
-            .into_par_iter()
-            .filter(|&i| p.kind[i] == Kind::Fluid)
-            .map(|i| p.acc[i][0].hypot(p.acc[i][1]))
-            .reduce(|| 0.0, f64::max)
+        self.largest_fluid_norm(&self.particles.acc)
     }
 
     /// Δt = min(C h/u_max, 0.125 h²/ν, 0.25 √(h/|a|max)) [, C h/c0 for WCSPH].
@@ -378,10 +391,11 @@ impl Simulation {
         self.sort();
     }
 
-    /// Re-bins and re-sorts the particles by cell.
+    /// Re-bins and re-sorts the particles by cell and lists their neighbours.
     fn sort(&mut self) {
-        let order = self.cells.sort_order(&self.particles.pos);
-        self.particles.permute(&order);
+        self.particles
+            .permute(self.cells.sort_order(&self.particles.pos));
+        self.cells.build_pairs(&self.particles.pos);
     }
 
     fn wcsph_rates(&mut self, eos: &Tait, clock: &mut Instant) {
@@ -428,6 +442,7 @@ impl Simulation {
                 self.nu,
                 body_force,
                 delta_h_c0,
+                &mut self.scratch.p_over_rho2,
             );
             lap(clock, &mut self.timing.forces);
         });
@@ -603,22 +618,24 @@ impl Simulation {
             if p.kind[i] != Kind::Fluid || !in_any_box(&boxes, p.pos[i]) {
                 continue;
             }
-            self.cells
-                .for_each_neighbour(&p.pos, p.pos[i], |j, _r, r2| {
+            self.cells.for_each_neighbour_weighted(
+                i,
+                |_, r2| k.grad_factor(r2.sqrt()),
+                |j, _r, r2, g| {
                     if p.kind[j] != Kind::Body {
                         return;
                     }
                     let Some((b, _)) = self.bodies.owner(p.id[j]) else {
                         return;
                     };
-                    let c = p.mass[j] * 4.0 * nu * k.grad_factor(r2.sqrt()) * r2
-                        / ((p.rho[i] + p.rho[j]) * (r2 + eta2));
+                    let c = p.mass[j] * 4.0 * nu * g * r2 / ((p.rho[i] + p.rho[j]) * (r2 + eta2));
                     let on_fluid = [
                         p.mass[i] * c * (p.vel[i][0] - p.vel[j][0]),
                         p.mass[i] * c * (p.vel[i][1] - p.vel[j][1]),
                     ];
                     out[b].push((p.pos[j], [-on_fluid[0], -on_fluid[1]], p.vel[j]));
-                });
+                },
+            );
         }
         out
     }
@@ -935,16 +952,22 @@ impl Simulation {
                     return;
                 }
                 let mut grad_c = [0.0; 2];
-                cells.for_each_neighbour(&p.pos, p.pos[i], |j, r, r2| {
-                    if j == i {
-                        return;
-                    }
-                    let rr = r2.sqrt();
-                    let ratio = k.w(rr) / w_dx;
-                    let f = p.mass[j] / p.rho[j] * (1.0 + 0.2 * ratio.powi(4)) * k.grad_factor(rr);
-                    grad_c[0] += f * r[0];
-                    grad_c[1] += f * r[1];
-                });
+                cells.for_each_neighbour_weighted(
+                    i,
+                    |_, r2| {
+                        let rr = r2.sqrt();
+                        [k.w(rr), k.grad_factor(rr)]
+                    },
+                    |j, r, _r2, wf| {
+                        if j == i {
+                            return;
+                        }
+                        let ratio = wf[0] / w_dx;
+                        let f = p.mass[j] / p.rho[j] * (1.0 + 0.2 * ratio.powi(4)) * wf[1];
+                        grad_c[0] += f * r[0];
+                        grad_c[1] += f * r[1];
+                    },
+                );
                 let speed = p.vel[i][0].hypot(p.vel[i][1]);
                 let scale = -coefficient * h * speed * dt;
                 let mut delta = [scale * grad_c[0], scale * grad_c[1]];
@@ -1035,10 +1058,13 @@ impl Simulation {
                 .filter(|&i| p.kind[i] == Kind::Fluid)
                 .map(|i| {
                     let mut sum = 0.0;
-                    self.cells
-                        .for_each_neighbour(&p.pos, p.pos[i], |j, _r, r2| {
-                            sum += p.mass[j] / p.rho[j] * k.w(r2.sqrt());
-                        });
+                    self.cells.for_each_neighbour_weighted(
+                        i,
+                        |_, r2| k.w(r2.sqrt()),
+                        |j, _r, _r2, w| {
+                            sum += p.mass[j] / p.rho[j] * w;
+                        },
+                    );
                     sum
                 })
                 .collect()

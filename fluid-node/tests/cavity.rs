@@ -159,3 +159,24 @@ fn coarse_isph_fem_cavity_re1000_stays_off_the_walls() {
     assert_eq!(sim.wall_reflections, 0);
     assert!(sim.disorder() < 0.02, "disorder {}", sim.disorder());
 }
+
+#[test]
+fn a_nan_velocity_is_a_blow_up_not_a_zero_speed() {
+    let mut sim = scene("cavity_re100", &["resolution.dx=0.05"]);
+    let i = sim
+        .particles
+        .kind
+        .iter()
+        .position(|k| *k == fluid_node::particles::Kind::Fluid)
+        .unwrap();
+    for v in sim.particles.vel.iter_mut() {
+        *v = [f64::NAN; 2];
+    }
+    assert!(sim.max_speed().is_nan());
+    sim.particles.vel.iter_mut().for_each(|v| *v = [0.0; 2]);
+    sim.particles.vel[i] = [f64::NAN, 0.0];
+    assert!(sim.max_speed().is_nan(), "one NaN among zeros");
+    let e = sim.step(1.0).unwrap_err().to_string();
+    // The projection meets it first, as a non-finite pressure; either way an error that says so.
+    assert!(e.contains("blow-up") || e.contains("non-finite"), "{e}");
+}
