@@ -120,7 +120,7 @@ const FISH: [&str; 6] = [
 ];
 
 #[test]
-fn three_processes_equal_the_standalone_run_bit_for_bit() {
+fn three_processes_on_two_threads_equal_the_standalone_run_on_one_bit_for_bit() {
     let dir = temp_dir("identical");
     let run = |out: &Path, standalone: bool| {
         let mut c = tisph();
@@ -128,8 +128,12 @@ fn three_processes_equal_the_standalone_run_bit_for_bit() {
             .args(FISH)
             .arg("--out")
             .arg(out);
+        // Different thread counts too: each particle sums its neighbours in
+        // cell order, so the hash does not depend on them.
         if standalone {
-            c.arg("--standalone");
+            c.arg("--standalone").env("RAYON_NUM_THREADS", "1");
+        } else {
+            c.env("RAYON_NUM_THREADS", "2");
         }
         let o = c.output().unwrap();
         assert!(
@@ -143,6 +147,10 @@ fn three_processes_equal_the_standalone_run_bit_for_bit() {
     let (b, s) = (run(&bus, false), run(&alone, true));
     assert_eq!(b["status"], "ok");
     assert!(b["steps"].as_u64().unwrap() > 5, "{}", b["steps"]);
+    assert_eq!(
+        (b["threads"].as_u64(), s["threads"].as_u64()),
+        (Some(2), Some(1))
+    );
     assert_eq!(b["final_state_hash"], s["final_state_hash"]);
     assert_eq!(b["coupling"]["mode"], "bus");
     assert_eq!(s["coupling"]["mode"], "standalone");
