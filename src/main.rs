@@ -58,6 +58,15 @@ enum Command {
     },
     /// List the scenes in configs/, one line each.
     Scenes,
+    /// Rewrite a truncated run.mcap (a recorder killed mid-run, a full disk)
+    /// into a complete file with every message that was readable.
+    Recover {
+        /// The damaged log.
+        log: PathBuf,
+        /// The complete file to write (default: <LOG stem>.recovered.mcap beside it).
+        #[arg(short = 'o', long)]
+        output: Option<PathBuf>,
+    },
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -231,6 +240,25 @@ fn report(out: &Path) {
     eprintln!("outputs in {}", out.display());
 }
 
+fn recover(log: &Path, output: Option<PathBuf>) -> Result<ExitCode> {
+    let output = output.unwrap_or_else(|| {
+        let stem = log
+            .file_stem()
+            .map_or("run".into(), |s| s.to_string_lossy());
+        log.with_file_name(format!("{stem}.recovered.mcap"))
+    });
+    match recorder::recover(log, &output) {
+        Ok(report) => {
+            println!("{}: {report}; wrote {}", log.display(), output.display());
+            Ok(ExitCode::SUCCESS)
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            Ok(ExitCode::from(1))
+        }
+    }
+}
+
 fn scenes() -> Result<ExitCode> {
     let dir = configs_dir();
     let mut entries: Vec<PathBuf> = std::fs::read_dir(&dir)
@@ -290,6 +318,7 @@ fn main() -> ExitCode {
             };
         }
         Command::Scenes => scenes(),
+        Command::Recover { log, output } => recover(&log, output),
         Command::Bench { what } => bench::run(what),
     };
     match result {

@@ -123,3 +123,36 @@ fn bad_input_gives_errors_that_name_the_cause() {
     assert_eq!(code, Some(2));
     assert!(err.contains("resolution.dx"), "{err}");
 }
+
+#[test]
+fn recover_rewrites_a_truncated_log_and_says_where_the_damage_began() {
+    let out = temp_dir("recover");
+    let status = tisph()
+        .args(["run", "cavity_re100", "--quiet", "--standalone"])
+        .args(["--set", "resolution.dx=0.05", "--set", "time.end=1"])
+        .args(["--set", "output.png=false"])
+        .arg("--out")
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let log = std::fs::read(out.join("run.mcap")).unwrap();
+    // A recorder killed mid-run: the file cut at 60 %, no summary or footer.
+    let cut = out.join("cut.mcap");
+    std::fs::write(&cut, &log[..log.len() * 6 / 10]).unwrap();
+    let o = tisph().arg("recover").arg(&cut).output().unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(text.contains("damage from byte"), "{text}");
+    let fixed = std::fs::read(out.join("cut.recovered.mcap")).unwrap();
+    let kept = mcap::MessageStream::new(&fixed).unwrap().count();
+    let all = mcap::MessageStream::new(&log).unwrap().count();
+    assert!(kept > 0 && kept < all, "kept {kept} of {all}");
+    assert!(text.contains(&format!("kept {kept} messages")), "{text}");
+    // Not an MCAP file at all: an error that says so, exit 1.
+    std::fs::write(&cut, b"not a log").unwrap();
+    let o = tisph().arg("recover").arg(&cut).output().unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not an MCAP file"));
+    let _ = std::fs::remove_dir_all(&out);
+}
