@@ -534,29 +534,21 @@ impl Simulation {
         let dx = self.config.resolution.dx;
         let boxes = self.bodies.bounds(dx);
         let bodies = &self.bodies;
-        let p = &mut self.particles;
-        let kind = &p.kind;
-        let moved: u64 = p
-            .pos
-            .par_iter_mut()
-            .zip(p.vel.par_iter_mut())
-            .enumerate()
-            .map(|(i, (x, v))| {
-                if kind[i] != Kind::Fluid || !in_any_box(&boxes, *x) {
-                    return 0;
+        let moved = move_fluid(&mut self.particles, |x, v| {
+            if !in_any_box(&boxes, *x) {
+                return 0;
+            }
+            match bodies.inside(*x, 3.0 * dx) {
+                Some((b, k)) => {
+                    let s = &bodies.states[b].surface;
+                    let (q, n) = (s.positions[k], s.normals[k]);
+                    *x = [q[0] + 0.5 * dx * n[0], q[1] + 0.5 * dx * n[1]];
+                    *v = s.velocities[k];
+                    1
                 }
-                match bodies.inside(*x, 3.0 * dx) {
-                    Some((b, k)) => {
-                        let s = &bodies.states[b].surface;
-                        let (q, n) = (s.positions[k], s.normals[k]);
-                        *x = [q[0] + 0.5 * dx * n[0], q[1] + 0.5 * dx * n[1]];
-                        *v = s.velocities[k];
-                        1
-                    }
-                    None => 0,
-                }
-            })
-            .sum();
+                None => 0,
+            }
+        });
         self.wall_reflections += moved;
     }
 
@@ -677,54 +669,43 @@ impl Simulation {
     /// §4.0.8): the position is mirrored and the normal velocity reversed.
     fn guard_and_wrap(&mut self) {
         let geometry = &self.geometry;
-        let p = &mut self.particles;
-        let kind = &p.kind;
-        let reflections: u64 = p
-            .pos
-            .par_iter_mut()
-            .zip(p.vel.par_iter_mut())
-            .enumerate()
-            .map(|(i, (x, v))| {
-                if kind[i] != Kind::Fluid {
-                    return 0;
-                }
-                let mut count = 0;
-                for a in 0..2 {
-                    match geometry.period[a] {
-                        Some(l) => x[a] = x[a].rem_euclid(l),
-                        None => {
-                            let l = geometry.size[a];
-                            if x[a] < 0.0 {
-                                x[a] = -x[a];
-                                v[a] = v[a].abs();
-                                count += 1;
-                            } else if x[a] > l {
-                                x[a] = 2.0 * l - x[a];
-                                v[a] = -v[a].abs();
-                                count += 1;
-                            }
+        let reflections = move_fluid(&mut self.particles, |x, v| {
+            let mut count = 0;
+            for a in 0..2 {
+                match geometry.period[a] {
+                    Some(l) => x[a] = x[a].rem_euclid(l),
+                    None => {
+                        let l = geometry.size[a];
+                        if x[a] < 0.0 {
+                            x[a] = -x[a];
+                            v[a] = v[a].abs();
+                            count += 1;
+                        } else if x[a] > l {
+                            x[a] = 2.0 * l - x[a];
+                            v[a] = -v[a].abs();
+                            count += 1;
                         }
                     }
                 }
-                for [lo, hi] in &geometry.obstacles {
-                    if x[0] > lo[0] && x[0] < hi[0] && x[1] > lo[1] && x[1] < hi[1] {
-                        // Leave through the nearest face.
-                        let gaps = [x[0] - lo[0], hi[0] - x[0], x[1] - lo[1], hi[1] - x[1]];
-                        let face = (0..4)
-                            .min_by(|&a, &b| gaps[a].total_cmp(&gaps[b]))
-                            .unwrap_or(0);
-                        match face {
-                            0 => (x[0], v[0]) = (2.0 * lo[0] - x[0], -v[0].abs()),
-                            1 => (x[0], v[0]) = (2.0 * hi[0] - x[0], v[0].abs()),
-                            2 => (x[1], v[1]) = (2.0 * lo[1] - x[1], -v[1].abs()),
-                            _ => (x[1], v[1]) = (2.0 * hi[1] - x[1], v[1].abs()),
-                        }
-                        count += 1;
+            }
+            for [lo, hi] in &geometry.obstacles {
+                if x[0] > lo[0] && x[0] < hi[0] && x[1] > lo[1] && x[1] < hi[1] {
+                    // Leave through the nearest face.
+                    let gaps = [x[0] - lo[0], hi[0] - x[0], x[1] - lo[1], hi[1] - x[1]];
+                    let face = (0..4)
+                        .min_by(|&a, &b| gaps[a].total_cmp(&gaps[b]))
+                        .unwrap_or(0);
+                    match face {
+                        0 => (x[0], v[0]) = (2.0 * lo[0] - x[0], -v[0].abs()),
+                        1 => (x[0], v[0]) = (2.0 * hi[0] - x[0], v[0].abs()),
+                        2 => (x[1], v[1]) = (2.0 * lo[1] - x[1], -v[1].abs()),
+                        _ => (x[1], v[1]) = (2.0 * hi[1] - x[1], v[1].abs()),
                     }
+                    count += 1;
                 }
-                count
-            })
-            .sum();
+            }
+            count
+        });
         self.wall_reflections += reflections;
     }
 
@@ -1157,6 +1138,19 @@ fn lattice_density<K: Kernel>(k: &K, dx: f64, rho0: f64) -> f64 {
         }
     }
     rho0 * dx * dx * sum
+}
+
+/// Applies `f` to the position and velocity of every fluid particle, in
+/// parallel; returns the sum of what it returns (how many it moved).
+fn move_fluid(p: &mut Particles, f: impl Fn(&mut [f64; 2], &mut [f64; 2]) -> u64 + Sync) -> u64 {
+    let kind = &p.kind;
+    p.pos
+        .par_iter_mut()
+        .zip(p.vel.par_iter_mut())
+        .zip(kind.par_iter())
+        .filter(|(_, k)| **k == Kind::Fluid)
+        .map(|((x, v), _)| f(x, v))
+        .sum()
 }
 
 /// True when `x` lies in one of the boxes.
