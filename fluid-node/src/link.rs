@@ -263,19 +263,17 @@ impl Link for LocalLink {
         let elapsed = started.elapsed().as_secs_f64();
         self.tally.wait_seconds += elapsed;
         self.tally.round_trips_ms.push(1e3 * elapsed);
-        // The sizes these messages would have on the bus.
-        self.tally
-            .request_bytes
-            .push(protocol::wire::encode(request).len() as f64);
-        self.tally
-            .states_bytes
-            .push(protocol::wire::encode(&states).len() as f64);
         let node = self.node.clone();
         let log = self.log()?;
-        log.record_step_request(request, now_ns())
+        // The recorder keeps the CBOR bus payloads: their sizes are the bus's.
+        let request_bytes = log
+            .record_step_request(request, now_ns())
             .map_err(log_error)?;
-        log.record_body_states(&node, &states, now_ns())
+        let states_bytes = log
+            .record_body_states(&node, &states, now_ns())
             .map_err(log_error)?;
+        self.tally.request_bytes.push(request_bytes as f64);
+        self.tally.states_bytes.push(states_bytes as f64);
         self.tally.messages_sent += 2;
         Ok(states)
     }

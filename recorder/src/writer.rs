@@ -216,39 +216,44 @@ impl McapRecorder {
         })
     }
 
-    /// Records a step request as its CBOR bus payload.
+    /// Records a step request as its CBOR bus payload; returns the payload's size in bytes.
     pub fn record_step_request(
         &mut self,
         m: &StepRequest,
         log_time: u64,
-    ) -> Result<(), RecorderError> {
+    ) -> Result<usize, RecorderError> {
         self.check_run(m.header())?;
         let topic = keys::step_request(&self.run);
+        let payload = wire::encode(m);
         self.write(
             ChannelKind::StepRequest,
             &topic,
             m.header(),
-            &wire::encode(m),
+            &payload,
             log_time,
-        )
+        )?;
+        Ok(payload.len())
     }
 
-    /// Records the body states published by body node `node` as their CBOR bus payload.
+    /// Records the body states published by body node `node` as their CBOR
+    /// bus payload; returns the payload's size in bytes.
     pub fn record_body_states(
         &mut self,
         node: &NodeName,
         m: &BodyStates,
         log_time: u64,
-    ) -> Result<(), RecorderError> {
+    ) -> Result<usize, RecorderError> {
         self.check_run(m.header())?;
         let topic = keys::body_states(&self.run, node);
+        let payload = wire::encode(m);
         self.write(
             ChannelKind::BodyStates,
             &topic,
             m.header(),
-            &wire::encode(m),
+            &payload,
             log_time,
-        )
+        )?;
+        Ok(payload.len())
     }
 
     /// Records a particle frame as a `foxglove.PointCloud`.
