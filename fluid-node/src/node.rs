@@ -199,20 +199,29 @@ impl BusLink {
         Ok(link)
     }
 
+    /// Updates the live set from a liveliness sample; returns the node it
+    /// names, if it is a node of this run.
+    fn note_liveliness(&mut self, key: &str, alive: bool) -> Option<String> {
+        let node = keys::liveliness_node(&self.run, key)?.to_string();
+        if alive {
+            self.alive.insert(node.clone());
+        } else {
+            self.alive.remove(&node);
+        }
+        Some(node)
+    }
+
     /// Takes one event: liveliness updates the live set (and fails the run if
     /// a needed node died); body states go into `wanted` if they answer it.
     fn handle(&mut self, event: BusEvent, wanted: Option<&mut Wanted>) -> Result<(), LinkError> {
         match event {
             BusEvent::Liveliness { key, alive, .. } => {
-                let Some(node) = keys::liveliness_node(&self.run, &key) else {
+                let Some(node) = self.note_liveliness(&key, alive) else {
                     return Ok(());
                 };
-                let node = node.to_string();
                 if alive {
-                    self.alive.insert(node);
                     return Ok(());
                 }
-                self.alive.remove(&node);
                 let needed = self.wait_for.iter().any(|n| n.as_str() == node)
                     || self.providers.values().any(|p| *p == node);
                 if needed {
@@ -444,13 +453,7 @@ impl Link for BusLink {
                 .recv_timeout(deadline.saturating_duration_since(Instant::now()))
             {
                 Ok(BusEvent::Liveliness { key, alive, .. }) => {
-                    if let Some(node) = keys::liveliness_node(&self.run, &key) {
-                        if alive {
-                            self.alive.insert(node.to_string());
-                        } else {
-                            self.alive.remove(node.as_str());
-                        }
-                    }
+                    self.note_liveliness(&key, alive);
                 }
                 Ok(BusEvent::Sample { .. }) => {}
                 Err(_) => break,
