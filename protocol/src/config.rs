@@ -645,7 +645,8 @@ impl SceneConfig {
     }
 }
 
-/// Sets `a.b.c = value` in a TOML table; the value is parsed as TOML, or taken as a string.
+/// Sets `a.b.c = value` in a TOML table; the value is parsed as TOML, or taken
+/// as a string. A number after an array of tables indexes it (`bodies.0.period`).
 fn apply_override(table: &mut toml::Table, item: &str) -> Result<(), ConfigError> {
     let (key, raw) = item.split_once('=').ok_or_else(|| ConfigError::Override {
         key: item.to_string(),
@@ -653,23 +654,40 @@ fn apply_override(table: &mut toml::Table, item: &str) -> Result<(), ConfigError
     })?;
     let key = key.trim();
     let value = parse_value(raw.trim());
+    let error = |message: String| ConfigError::Override {
+        key: key.to_string(),
+        message,
+    };
     let mut parts: Vec<&str> = key.split('.').collect();
     let last = parts
         .pop()
         .filter(|s| !s.is_empty())
-        .ok_or_else(|| ConfigError::Override {
-            key: key.to_string(),
-            message: "empty key".to_string(),
-        })?;
+        .ok_or_else(|| error("empty key".to_string()))?;
     let mut node = table;
-    for part in parts {
+    let mut parts = parts.into_iter();
+    while let Some(part) = parts.next() {
         let entry = node
             .entry(part.to_string())
             .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-        node = entry.as_table_mut().ok_or_else(|| ConfigError::Override {
-            key: key.to_string(),
-            message: format!("`{part}` is not a table"),
-        })?;
+        node = match entry {
+            toml::Value::Table(t) => t,
+            toml::Value::Array(items) => {
+                let len = items.len();
+                let index = parts
+                    .next()
+                    .and_then(|i| i.parse::<usize>().ok())
+                    .filter(|&i| i < len)
+                    .ok_or_else(|| {
+                        error(format!(
+                            "`{part}` is an array of {len}: index it with a number below {len} (`{part}.0.…`)"
+                        ))
+                    })?;
+                items[index]
+                    .as_table_mut()
+                    .ok_or_else(|| error(format!("`{part}.{index}` is not a table")))?
+            }
+            _ => return Err(error(format!("`{part}` is not a table"))),
+        };
     }
     node.insert(last.to_string(), value);
     Ok(())
@@ -772,5 +790,23 @@ end = 1.0
             .unwrap_err()
             .to_string();
         assert!(e.contains("whole multiple"), "{e}");
+    }
+
+    #[test]
+    fn overrides_index_the_bodies_by_number() {
+        let text = format!(
+            "{MINIMAL}\n[[bodies]]\nname = \"c\"\nshape = \"cylinder\"\nradius = 0.1\nposition = [0.5, 0.5]\nmotion = \"fixed\"\n"
+        );
+        let c = SceneConfig::from_toml(&text, "t.toml", &["bodies.0.radius=0.2".into()]).unwrap();
+        assert_eq!(
+            c.bodies[0].shape,
+            crate::bodies::Shape::Cylinder { radius: 0.2 }
+        );
+        for bad in ["bodies.1.radius=0.2", "bodies.radius=0.2"] {
+            let e = SceneConfig::from_toml(&text, "t.toml", &[bad.into()])
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("`bodies` is an array of 1"), "{bad}: {e}");
+        }
     }
 }
