@@ -12,8 +12,13 @@
 //!   and the deformation keeps every area (the fictitious domain of DESIGN §2
 //!   relies on it). The deformation gradient is F = [[1, 0], [g, 1]] with g =
 //!   ∂y_c/∂x: tangents map by F, normals by F⁻ᵀ = [[1, −g], [0, 1]].
+//!
+//! A free swimmer (`free` in its config) is that prescribed state placed in
+//! the scene by a rigid motion integrated from the fluid's forces
+//! ([`Body::advance`], the `free` module).
 
 use crate::error::BodyError;
+use crate::free::{FluidAround, FreeBody, Moments};
 use crate::midline::Midline;
 use crate::naca::{NacaCoefficients, NacaThickness};
 use crate::sampling::{
@@ -22,7 +27,7 @@ use crate::sampling::{
 };
 use crate::section::{Profile, UpperSide};
 use protocol::bodies::{BodyConfig, Motion, Shape};
-use protocol::wire::BodyStateMsg;
+use protocol::wire::{BodyForce, BodyStateMsg, RigidMotion};
 use std::path::Path;
 
 /// Outline of a body in its rest frame.
@@ -112,6 +117,8 @@ pub struct BodyState {
     pub normals: Vec<[f64; 2]>,
     /// Outline samples for the force integrals.
     pub surface: SurfaceSamples,
+    /// The rigid motion of a free swimmer; None for a prescribed body.
+    pub rigid: Option<RigidMotion>,
 }
 
 impl BodyState {
@@ -127,6 +134,7 @@ impl BodyState {
             surface_weights: self.surface.weights.clone(),
             surface_velocities: self.surface.velocities.clone(),
             volumes: volumes.to_vec(),
+            rigid: self.rigid,
         }
     }
 
@@ -144,6 +152,7 @@ impl BodyState {
                 weights: message.surface_weights,
                 velocities: message.surface_velocities,
             },
+            rigid: message.rigid,
         };
         (state, message.volumes)
     }
@@ -161,6 +170,8 @@ pub struct Body {
     reference: [f64; 2],
     particles: MaterialParticles,
     surface: MaterialSurface,
+    /// The rigid motion of a free swimmer.
+    free: Option<FreeBody>,
 }
 
 impl Body {
@@ -261,14 +272,61 @@ impl Body {
             }
             Geometry::Disc { radius } => (disc_particles(radius, dx), disc_surface(radius, dx)),
         };
-        Ok(Self {
+        let mut body = Self {
             name: config.name.clone(),
             geometry,
             kinematics,
             reference,
             particles,
             surface,
-        })
+            free: None,
+        };
+        if let (Some(swimming), Geometry::Slender(profile)) = (&config.swimming, geometry) {
+            // The largest half-thickness, for the added-mass estimate.
+            let half = (0..=1000)
+                .map(|k| profile.half_thickness(profile.length() * k as f64 / 1000.0))
+                .fold(0.0, f64::max);
+            body.free = Some(FreeBody::new(
+                swimming,
+                &body.prescribed_state(0.0),
+                body.particle_volumes(),
+                profile.length(),
+                half,
+            ));
+        }
+        Ok(body)
+    }
+
+    /// True for a free swimmer, whose rigid motion [`Body::advance`] integrates.
+    pub fn is_free(&self) -> bool {
+        self.free.is_some()
+    }
+
+    /// Advances a free swimmer's rigid motion from `from` (the time of its last
+    /// state) to `to` under the fluid's `force` at `from`, in `fluid`; nothing
+    /// for a prescribed body. An error names a step that does not start where
+    /// the body is, or a force that is not finite.
+    pub fn advance(
+        &mut self,
+        force: &BodyForce,
+        fluid: &FluidAround,
+        from: f64,
+        to: f64,
+    ) -> Result<(), BodyError> {
+        if self.free.is_none() {
+            return Ok(());
+        }
+        let after = Moments::of(&self.prescribed_state(to), self.particle_volumes());
+        match &mut self.free {
+            Some(free) => {
+                free.advance(force, fluid, from, to, after)
+                    .map_err(|e| BodyError::Motion {
+                        body: self.name.clone(),
+                        message: e.to_string(),
+                    })
+            }
+            None => Ok(()),
+        }
     }
 
     /// The body's name.
@@ -300,8 +358,22 @@ impl Body {
         }
     }
 
-    /// Particles and surface samples at time t.
+    /// Particles and surface samples at time t. A free swimmer is placed by its
+    /// rigid motion, continued at constant velocity from the time it was
+    /// advanced to (exact at that time).
     pub fn state(&self, t: f64) -> BodyState {
+        let prescribed = self.prescribed_state(t);
+        match &self.free {
+            None => prescribed,
+            Some(free) => {
+                let moments = Moments::of(&prescribed, self.particle_volumes());
+                free.place(prescribed, &moments)
+            }
+        }
+    }
+
+    /// The prescribed motion at time t, in the scene frame of the config.
+    fn prescribed_state(&self, t: f64) -> BodyState {
         let columns: Vec<ColumnMotion> = self
             .particles
             .stations
@@ -357,6 +429,7 @@ impl Body {
             velocities,
             normals,
             surface,
+            rigid: None,
         }
     }
 
@@ -368,8 +441,16 @@ impl Body {
         ]
     }
 
-    /// The rest-frame point that sits at `point` at time t, if it is in the body.
-    fn material_point(&self, point: [f64; 2], t: f64) -> Option<[f64; 2]> {
+    /// The rest-frame point that sits at `point` at time t, if it is in the
+    /// body, and the deformation's moments at t for a free swimmer.
+    fn material_point(&self, point: [f64; 2], t: f64) -> Option<([f64; 2], Option<Moments>)> {
+        let (point, moments) = match &self.free {
+            None => (point, None),
+            Some(free) => {
+                let moments = Moments::of(&self.prescribed_state(t), self.particle_volumes());
+                (free.to_body_frame(point, t, &moments), Some(moments))
+            }
+        };
         let x = point[0] - self.reference[0] - self.kinematics.horizontal_offset(t);
         let eta = point[1] - self.reference[1] - self.kinematics.at(x, t).offset[1];
         let inside = match self.geometry {
@@ -378,7 +459,7 @@ impl Body {
             }
             Geometry::Disc { radius } => x.hypot(eta) <= radius,
         };
-        inside.then_some([x, eta])
+        inside.then_some(([x, eta], moments))
     }
 
     /// True if `point` lies in the body (outline included) at time t.
@@ -388,7 +469,11 @@ impl Body {
 
     /// Velocity of the body's material at `point` at time t; None outside the body.
     pub fn velocity_at(&self, point: [f64; 2], t: f64) -> Option<[f64; 2]> {
-        self.material_point(point, t)
-            .map(|[x, _]| self.kinematics.at(x, t).velocity)
+        let ([x, _], moments) = self.material_point(point, t)?;
+        let velocity = self.kinematics.at(x, t).velocity;
+        match (&self.free, moments) {
+            (Some(free), Some(moments)) => Some(free.velocity_at(point, velocity, t, &moments)),
+            _ => Some(velocity),
+        }
     }
 }

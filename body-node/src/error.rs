@@ -15,6 +15,9 @@ pub enum BodyError {
         field: &'static str,
         message: String,
     },
+    /// A free swimmer cannot take the step it was asked for.
+    #[error("body `{body}`: {message}")]
+    Motion { body: String, message: String },
     /// A reference-data file selected by `field` could not be used.
     #[error("body `{body}`: {field}: {source}")]
     Data {

@@ -1,6 +1,7 @@
 //! tisph body node: kinematics of undulating (NACA, leech) and rigid (cylinder,
 //! block) bodies, sampled as boundary particles and surface samples for the
-//! fluid node (DESIGN §2 fictitious domain and forces, §3 bodies).
+//! fluid node (DESIGN §2 fictitious domain and forces, §3 bodies), and free
+//! swimmers whose rigid motion follows the fluid's forces ([`SceneBodies`]).
 //!
 //! A library with no I/O but the two reference CSVs read through a `data_dir`
 //! argument, and no bus: the bus adapter comes with the binary.
@@ -20,6 +21,7 @@
 //!         phase: 0.0,
 //!         ramp_periods: 1.0,
 //!     }),
+//!     swimming: None,
 //! };
 //! let body = Body::new(&foil, 0.01, std::path::Path::new("../shared/data"))?;
 //! let state = body.state(0.5); // positions, exact velocities, normals, surface samples
@@ -30,18 +32,22 @@
 mod body;
 mod data;
 mod error;
+mod free;
 mod midline;
 mod naca;
 #[cfg(feature = "bus")]
 pub mod node;
 mod sampling;
+mod scene;
 mod section;
 
 pub use body::{Body, BodyState, SurfaceSamples};
 pub use data::{NACA_THICKNESS_FILE, SWIMMER_KINEMATICS_FILE};
 pub use error::{BodyError, DataError};
+pub use free::{FluidAround, ForceLag};
 pub use midline::{CARLING_SET, Midline, MidlinePoint};
 pub use naca::{NacaCoefficients, NacaThickness};
+pub use scene::SceneBodies;
 
 /// The reference-data directory of the tests: `$TISPH_DATA_DIR`, else
 /// `shared/data` beside the repository.

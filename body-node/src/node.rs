@@ -15,13 +15,12 @@
 //! request comes within `bus.startup_timeout` seconds (exit 1, naming the
 //! fluid node), and exits 2 on a bad scene or arguments.
 
-use crate::Body;
+use crate::SceneBodies;
 use clap::Parser;
 use protocol::bus::{BusConfig, BusEvent, EventStream, Role, announce, await_nodes, open_session};
 use protocol::node::{BusArgs, SceneArgs, WaitArgs, parse_args};
 use protocol::wire::{
-    self, Arrival, BodyStates, Diagnostics, Header, NodeName, RunId, SequenceCheck, StepRequest,
-    keys,
+    self, Arrival, Diagnostics, NodeName, RunId, SequenceCheck, StepRequest, keys,
 };
 use protocol::zenoh::Wait;
 use protocol::zenoh::qos::CongestionControl;
@@ -64,25 +63,20 @@ pub fn main(args: impl IntoIterator<Item = OsString>) -> ExitCode {
         let (config, bus, run) = args.scene.load(&args.bus)?;
         let node = NodeName::new(&args.name).map_err(|e| format!("--name: {e}"))?;
         let data = protocol::data::data_dir().map_err(|e| e.to_string())?;
-        let bodies = config
-            .bodies
-            .iter()
-            .map(|b| Body::new(b, config.resolution.dx, &data))
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(|e| e.to_string())?;
-        if bodies.is_empty() {
+        let bodies = SceneBodies::new(&config, &data).map_err(|e| e.to_string())?;
+        if bodies.bodies().is_empty() {
             return Err(format!("scene {} has no bodies to move", config.scene));
         }
         Ok((bus, run, node, bodies, args.wait.nodes()?))
     };
-    let (bus, run, node, bodies, wait_for) = match setup() {
+    let (bus, run, node, mut bodies, wait_for) = match setup() {
         Ok(s) => s,
         Err(e) => {
             eprintln!("body node: error: {e}");
             return ExitCode::from(2);
         }
     };
-    match serve(&bus, &run, &node, &bodies, &wait_for, args.progress) {
+    match serve(&bus, &run, &node, &mut bodies, &wait_for, args.progress) {
         Ok(status) => {
             eprintln!("body node {node}: the run ended ({status})");
             ExitCode::SUCCESS
@@ -99,7 +93,7 @@ fn serve(
     bus: &BusConfig,
     run: &RunId,
     node: &NodeName,
-    bodies: &[Body],
+    bodies: &mut SceneBodies,
     wait_for: &[NodeName],
     progress: bool,
 ) -> Result<String, String> {
@@ -131,10 +125,9 @@ fn serve(
     let _token = announce(&session, run, node).map_err(|e| e.to_string())?;
     eprintln!(
         "body node {node}: {} bodies, waiting for run {run}'s step requests",
-        bodies.len()
+        bodies.bodies().len()
     );
 
-    let volumes: Vec<&[f64]> = bodies.iter().map(Body::particle_volumes).collect();
     let mut check = SequenceCheck::new(run);
     let mut malformed = 0u64;
     let mut expected = 0u64;
@@ -215,14 +208,7 @@ fn serve(
                     }
                 }
                 let t = request.next_time;
-                let states = BodyStates {
-                    header: Header::new(run, request.header.step, t),
-                    bodies: bodies
-                        .iter()
-                        .zip(&volumes)
-                        .map(|(b, v)| b.state(t).to_message(b.name(), v))
-                        .collect(),
-                };
+                let states = bodies.answer(run, &request).map_err(|e| e.to_string())?;
                 publisher
                     .put(wire::encode(&states))
                     .wait()

@@ -80,6 +80,7 @@ impl Swimmer {
                 phase: self.phase,
                 ramp_periods: self.ramp_periods,
             }),
+            swimming: None,
         }
     }
 
@@ -438,6 +439,7 @@ fn cylinder(radius: f64, motion: Motion) -> BodyConfig {
         shape: Shape::Cylinder { radius },
         position: [2.0, 1.0],
         motion,
+        swimming: None,
     }
 }
 
@@ -447,6 +449,7 @@ fn block(size: [f64; 2], motion: Motion) -> BodyConfig {
         shape: Shape::Block { size },
         position: [1.0, 1.0],
         motion,
+        swimming: None,
     }
 }
 
@@ -545,6 +548,7 @@ fn carling_tail_swings_through_an_eighth_of_the_length() {
             phase: 0.0,
             ramp_periods: 1.0,
         }),
+        swimming: None,
     };
     let body = Body::new(&config, 0.01, &data_dir()).unwrap();
     // Surface samples on the tail face sit at x = L, where A(L) = 0.125 L.

@@ -10,10 +10,10 @@
 //! states bit for bit either way.
 
 use anyhow::{Context, Result};
-use body_node::{Body, BodyState};
+use body_node::{BodyState, SceneBodies};
 use protocol::config::SceneConfig;
 use protocol::wire::{
-    BodyStates, Diagnostics, Forces, Header, NodeName, ParticleFrame, RunId, StepRequest,
+    BodyStates, Diagnostics, Forces, NodeName, ParticleFrame, RunId, StepRequest,
 };
 use recorder::{FILE_NAME, McapRecorder, RecorderOptions, RecordingSummary, now_ns};
 use serde::Serialize;
@@ -205,7 +205,7 @@ impl Tally {
 pub struct LocalLink {
     run: RunId,
     node: NodeName,
-    bodies: Vec<Body>,
+    bodies: SceneBodies,
     recorder: Option<McapRecorder>,
     tally: Tally,
 }
@@ -214,12 +214,7 @@ impl LocalLink {
     /// Samples the bodies of `config` and creates `out_dir/run.mcap`.
     pub fn new(config: &SceneConfig, run: RunId, out_dir: &Path) -> Result<Self> {
         let data = protocol::data::data_dir()?;
-        let bodies = config
-            .bodies
-            .iter()
-            .map(|b| Body::new(b, config.resolution.dx, &data))
-            .collect::<Result<Vec<_>, _>>()
-            .context("sampling the bodies")?;
+        let bodies = SceneBodies::new(config, &data).context("sampling the bodies")?;
         let path = out_dir.join(FILE_NAME);
         let recorder = McapRecorder::create(&path, &run, &RecorderOptions::default())
             .with_context(|| format!("creating {}", path.display()))?;
@@ -251,15 +246,10 @@ impl Link for LocalLink {
 
     fn exchange(&mut self, request: &StepRequest) -> Result<BodyStates, LinkError> {
         let started = Instant::now();
-        let t = request.next_time;
-        let states = BodyStates {
-            header: Header::new(&self.run, request.header.step, t),
-            bodies: self
-                .bodies
-                .iter()
-                .map(|b| b.state(t).to_message(b.name(), b.particle_volumes()))
-                .collect(),
-        };
+        let states = self
+            .bodies
+            .answer(&self.run, request)
+            .map_err(|e| LinkError::Protocol(e.to_string()))?;
         let elapsed = started.elapsed().as_secs_f64();
         self.tally.wait_seconds += elapsed;
         self.tally.round_trips_ms.push(1e3 * elapsed);

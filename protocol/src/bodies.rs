@@ -18,6 +18,9 @@
 //! period = 1.0              # T
 //! phase = 0.0               # φ in radians (default 0)
 //! ramp_periods = 1.0        # amplitude ramp sin(π t / (2 T_ramp)), T_ramp = ramp_periods T (default 0 = none)
+//! free = ["surge"]          # free swimming (undulating only): rigid degrees of freedom moved by the fluid's forces
+//! density_ratio = 1.0       # body density over the fluid's (free only; default 1, neutrally buoyant)
+//! added_mass = 1.0          # fraction of the equivalent ellipse's added mass in the update (free only; default 1, 0 = plain explicit)
 //! ```
 //!
 //! A key that does not belong to the body's shape or motion is an error that
@@ -35,8 +38,62 @@ pub struct BodyConfig {
     pub shape: Shape,
     /// Leading edge / head (naca, leech) or centre (cylinder, block) at t = 0.
     pub position: [f64; 2],
-    /// Prescribed motion.
+    /// Prescribed motion (for a free swimmer: the undulation in its own frame).
     pub motion: Motion,
+    /// Free swimming: rigid degrees of freedom integrated from the fluid's forces.
+    pub swimming: Option<FreeSwimming>,
+}
+
+/// Free swimming: the undulation is prescribed in the body's frame, and the
+/// rigid motion of that frame (the centre of mass and the heading) follows
+/// Newton's laws under the fluid's force and torque.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FreeSwimming {
+    /// Rigid degrees of freedom left free; the others stay at rest.
+    pub free: Freedoms,
+    /// Body density over the fluid density ρ_b/ρ; the mass is ρ_b times the body's area.
+    pub density_ratio: f64,
+    /// Fraction of the added mass of the body's equivalent ellipse that the
+    /// update puts on its left-hand side (and, lagged, on its right): 0 is the
+    /// plain explicit update.
+    pub added_mass: f64,
+}
+
+/// Which rigid degrees of freedom move: surge along the scene's x, sway along
+/// its y (the body's axes at rest), yaw the rotation about the centre of mass.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Freedoms {
+    pub surge: bool,
+    pub sway: bool,
+    pub yaw: bool,
+}
+
+/// One entry of the `free` key.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Freedom {
+    /// Translation along x.
+    #[serde(rename = "surge")]
+    Surge,
+    /// Translation along y.
+    #[serde(rename = "sway")]
+    Sway,
+    /// Rotation about the centre of mass.
+    #[serde(rename = "yaw")]
+    Yaw,
+}
+
+impl Freedoms {
+    /// The `free` list of these freedoms, in the order surge, sway, yaw.
+    pub fn list(self) -> Vec<Freedom> {
+        [
+            (Freedom::Surge, self.surge),
+            (Freedom::Sway, self.sway),
+            (Freedom::Yaw, self.yaw),
+        ]
+        .into_iter()
+        .filter_map(|(f, on)| on.then_some(f))
+        .collect()
+    }
 }
 
 /// Outline of a body in its rest frame, chord along +x from the leading edge.
@@ -237,6 +294,15 @@ pub struct BodyTable {
     /// Start-up ramp of the amplitude over ramp_periods · T (undulating; default 0 = none).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ramp_periods: Option<f64>,
+    /// Rigid degrees of freedom moved by the fluid: "surge", "sway", "yaw" (undulating).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub free: Option<Vec<Freedom>>,
+    /// ρ_body / ρ_fluid of a free swimmer (default 1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub density_ratio: Option<f64>,
+    /// Fraction of the equivalent ellipse's added mass in a free swimmer's update (default 1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub added_mass: Option<f64>,
 }
 
 impl BodyTable {
@@ -255,12 +321,29 @@ impl BodyTable {
             ("period", self.period.is_some()),
             ("phase", self.phase.is_some()),
             ("ramp_periods", self.ramp_periods.is_some()),
+            ("free", self.free.is_some()),
+            ("density_ratio", self.density_ratio.is_some()),
+            ("added_mass", self.added_mass.is_some()),
         ]
         .into_iter()
         .filter_map(|(key, given)| given.then_some(key))
         .collect()
     }
 }
+
+/// The keys of an undulating body; the last, the amplitude, belongs to the
+/// linear envelope only.
+const UNDULATION_KEYS: [&str; 9] = [
+    "envelope",
+    "wavelength",
+    "period",
+    "phase",
+    "ramp_periods",
+    "free",
+    "density_ratio",
+    "added_mass",
+    "amplitude",
+];
 
 /// `value` or the error "`<what>` needs `<key>`".
 fn required<T>(value: Option<T>, key: &str, what: &str) -> Result<T, String> {
@@ -327,17 +410,8 @@ impl BodyConfig {
                     EnvelopeKind::Carling => Envelope::Carling,
                 };
                 let keys: &[&str] = match envelope {
-                    Envelope::Linear { .. } => &[
-                        "envelope",
-                        "amplitude",
-                        "wavelength",
-                        "period",
-                        "phase",
-                        "ramp_periods",
-                    ],
-                    Envelope::Carling => {
-                        &["envelope", "wavelength", "period", "phase", "ramp_periods"]
-                    }
+                    Envelope::Linear { .. } => &UNDULATION_KEYS,
+                    Envelope::Carling => &UNDULATION_KEYS[..UNDULATION_KEYS.len() - 1],
                 };
                 (
                     Motion::Undulating(Undulation {
@@ -365,11 +439,33 @@ impl BodyConfig {
             };
             return Err(format!("`{stray}` does not apply to {context}"));
         }
+        let swimming = match table.free {
+            Some(list) => Some(FreeSwimming {
+                free: freedoms(&list)?,
+                density_ratio: table.density_ratio.unwrap_or(1.0),
+                added_mass: table.added_mass.unwrap_or(1.0),
+            }),
+            None => {
+                if let Some(key) = [
+                    ("density_ratio", table.density_ratio.is_some()),
+                    ("added_mass", table.added_mass.is_some()),
+                ]
+                .into_iter()
+                .find_map(|(key, given)| given.then_some(key))
+                {
+                    return Err(format!(
+                        "`{key}` applies to a free swimmer only: add `free = [\"surge\"]` (or more) or drop it"
+                    ));
+                }
+                None
+            }
+        };
         Ok(BodyConfig {
             name: table.name,
             shape,
             position: table.position,
             motion,
+            swimming,
         })
     }
 }
@@ -393,7 +489,15 @@ impl From<BodyConfig> for BodyTable {
             period: None,
             phase: None,
             ramp_periods: None,
+            free: None,
+            density_ratio: None,
+            added_mass: None,
         };
+        if let Some(swimming) = config.swimming {
+            table.free = Some(swimming.free.list());
+            table.density_ratio = Some(swimming.density_ratio);
+            table.added_mass = Some(swimming.added_mass);
+        }
         match config.shape {
             Shape::Naca {
                 length,
@@ -441,6 +545,29 @@ impl From<BodyConfig> for BodyTable {
         }
         table
     }
+}
+
+/// The freedoms of a `free` list: at least one, none twice.
+fn freedoms(list: &[Freedom]) -> Result<Freedoms, String> {
+    if list.is_empty() {
+        return Err(
+            "`free` is empty: list the rigid degrees of freedom the fluid moves (\"surge\", \"sway\", \"yaw\"), or drop the key for a prescribed body"
+                .to_string(),
+        );
+    }
+    let mut free = Freedoms::default();
+    for f in list {
+        let (slot, name) = match f {
+            Freedom::Surge => (&mut free.surge, "surge"),
+            Freedom::Sway => (&mut free.sway, "sway"),
+            Freedom::Yaw => (&mut free.yaw, "yaw"),
+        };
+        if *slot {
+            return Err(format!("`free` lists \"{name}\" twice"));
+        }
+        *slot = true;
+    }
+    Ok(free)
 }
 
 /// `prefix.field`, or `field` when the prefix is empty.
@@ -535,6 +662,31 @@ impl BodyConfig {
                         u.ramp_periods
                     ));
                 }
+            }
+        }
+        if let Some(swimming) = self.swimming {
+            if !matches!(self.motion, Motion::Undulating(_)) {
+                return Err(format!(
+                    "{}: free swimming needs motion = \"undulating\" (the undulation it swims with)",
+                    key(p, "free")
+                ));
+            }
+            if swimming.free == Freedoms::default() {
+                return Err(format!("{}: no degree of freedom is free", key(p, "free")));
+            }
+            let ratio = swimming.density_ratio;
+            if !(ratio.is_finite() && ratio > 0.0) {
+                return Err(format!(
+                    "{}: is the body's density over the fluid's (1 = neutrally buoyant) and must be a finite number > 0, got {ratio}",
+                    key(p, "density_ratio")
+                ));
+            }
+            let added = swimming.added_mass;
+            if !(added.is_finite() && added >= 0.0) {
+                return Err(format!(
+                    "{}: is a fraction of the equivalent ellipse's added mass (0 = plain explicit update) and must be a finite number ≥ 0, got {added}",
+                    key(p, "added_mass")
+                ));
             }
         }
         Ok(())
@@ -753,6 +905,100 @@ motion = "fixed"
         let e = validate_bodies(&bodies, "bodies").unwrap_err();
         assert!(
             e.contains("bodies[3].name") && e.contains("bodies[0]"),
+            "{e}"
+        );
+    }
+
+    /// FOUR_BODIES with its eel (bodies[1]) free in surge and yaw.
+    fn free_swimmer() -> String {
+        FOUR_BODIES.replace(
+            "envelope = \"carling\"",
+            "envelope = \"carling\"\nfree = [\"surge\", \"yaw\"]\ndensity_ratio = 0.5",
+        )
+    }
+
+    #[test]
+    fn free_swimmer_parses_with_defaults_and_round_trips() {
+        let bodies = parse(&free_swimmer()).unwrap();
+        validate_bodies(&bodies, "bodies").unwrap();
+        let swimming = bodies[1].swimming.expect("a free swimmer");
+        assert_eq!(
+            swimming.free,
+            Freedoms {
+                surge: true,
+                sway: false,
+                yaw: true
+            }
+        );
+        assert_eq!((swimming.density_ratio, swimming.added_mass), (0.5, 1.0));
+        let text = toml::to_string(&Bodies {
+            bodies: bodies.clone(),
+        })
+        .unwrap();
+        assert_eq!(parse(&text).unwrap(), bodies);
+        // Without `free` the same body is prescribed.
+        let text = free_swimmer()
+            .replace("free = [\"surge\", \"yaw\"]\n", "")
+            .replace("density_ratio = 0.5\n", "");
+        assert_eq!(parse(&text).unwrap()[1].swimming, None);
+    }
+
+    #[test]
+    fn bad_free_swimming_keys_are_named() {
+        for (from, to, expected) in [
+            (
+                "density_ratio = 0.5",
+                "density_ratio = -2.5",
+                "bodies[1].density_ratio: is the body's density over the fluid's",
+            ),
+            (
+                "density_ratio = 0.5",
+                "density_ratio = 0.0",
+                "bodies[1].density_ratio",
+            ),
+            (
+                "density_ratio = 0.5",
+                "added_mass = nan",
+                "bodies[1].added_mass",
+            ),
+        ] {
+            let bodies = parse(&free_swimmer().replace(from, to)).unwrap();
+            let e = validate_bodies(&bodies, "bodies").unwrap_err();
+            assert!(e.starts_with(expected), "{to}: {e}");
+            assert!(e.contains("got"), "{e}");
+        }
+        let bodies =
+            parse(&free_swimmer().replace("density_ratio = 0.5", "density_ratio = -2.5")).unwrap();
+        let e = validate_bodies(&bodies, "bodies").unwrap_err();
+        assert!(e.ends_with("got -2.5"), "{e}");
+        let free = "free = [\"surge\", \"yaw\"]";
+        for (from, to, expected) in [
+            (free, "free = []", "`free` is empty"),
+            (
+                free,
+                "free = [\"surge\", \"surge\"]",
+                "`free` lists \"surge\" twice",
+            ),
+            (free, "free = [\"heave\"]", "heave"),
+            (free, "", "`density_ratio` applies to a free swimmer only"),
+            (
+                "density_ratio = 0.5",
+                "density_ratio = \"heavy\"",
+                "density_ratio",
+            ),
+        ] {
+            let e = parse(&free_swimmer().replace(from, to)).unwrap_err();
+            assert!(e.contains(expected), "{to}: {e}");
+        }
+        let translating = FOUR_BODIES.replace(
+            "velocity = [0.1, 0.0]",
+            "velocity = [0.1, 0.0]\nfree = [\"surge\"]",
+        );
+        let e = parse(&translating).unwrap_err();
+        assert!(
+            e.contains(
+                "`free` does not apply to shape = \"cylinder\" with motion = \"translating\""
+            ),
             "{e}"
         );
     }

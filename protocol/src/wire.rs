@@ -121,6 +121,23 @@ pub struct BodyStateMsg {
     /// Area each body particle stands for (its mass is ρ0 times it); constant
     /// in time, read by the fluid node from the states of step 0.
     pub volumes: Vec<f64>,
+    /// The rigid motion of a free swimmer (absent for prescribed bodies).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rigid: Option<RigidMotion>,
+}
+
+/// Rigid motion of a free-swimming body at the time of its state.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RigidMotion {
+    /// Centre of mass.
+    pub position: [f64; 2],
+    /// Velocity of the centre of mass.
+    pub velocity: [f64; 2],
+    /// Rotation of the body's frame from its rest orientation, counter-clockwise, radians.
+    pub heading: f64,
+    /// d(heading)/dt.
+    pub angular_velocity: f64,
 }
 
 /// Bodies → fluid: the body states at the requested time.
@@ -778,6 +795,12 @@ mod tests {
                 surface_weights: vec![0.01],
                 surface_velocities: vec![[0.1, 0.0]],
                 volumes: vec![1e-4, 1e-4],
+                rigid: Some(RigidMotion {
+                    position: [0.2, 0.1],
+                    velocity: [-0.5, 1e-3],
+                    heading: -0.0,
+                    angular_velocity: 0.25,
+                }),
             }],
         };
         assert_eq!(decode::<BodyStates>(&encode(&states)).unwrap(), states);

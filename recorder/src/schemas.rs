@@ -69,7 +69,7 @@ impl ChannelKind {
                     "header": header("step n of the request answered; time is its next_time"),
                     "bodies": {
                         "type": "array",
-                        "items": object(
+                        "items": with_optional(object(
                             "The boundary particles of one body.",
                             json!({
                                 "name": string("body name, as in the scene"),
@@ -90,7 +90,15 @@ impl ChannelKind {
                                     "description": "area each body particle stands for (constant in time)"
                                 },
                             }),
-                        ),
+                        ), "rigid", object(
+                            "Optional: the rigid motion of a free swimmer (absent for prescribed bodies).",
+                            json!({
+                                "position": point("centre of mass"),
+                                "velocity": point("velocity of the centre of mass"),
+                                "heading": number("rotation from the rest orientation, counter-clockwise, radians"),
+                                "angular_velocity": number("d(heading)/dt"),
+                            }),
+                        )),
                     },
                 }),
             ),
@@ -175,6 +183,23 @@ fn integer(description: &str) -> Value {
 
 fn string(description: &str) -> Value {
     json!({"type": "string", "description": description})
+}
+
+fn point(description: &str) -> Value {
+    json!({
+        "type": "array",
+        "items": {"type": "number"},
+        "minItems": 2,
+        "maxItems": 2,
+        "description": format!("{description}, [x, y]"),
+    })
+}
+
+/// `schema` (an object) with one more property that is not required; its
+/// description starts with "Optional".
+fn with_optional(mut schema: Value, key: &str, property: Value) -> Value {
+    schema["properties"][key] = property;
+    schema
 }
 
 fn points(description: &str) -> Value {
@@ -408,7 +433,7 @@ mod tests {
     }
 
     #[test]
-    fn every_schema_property_is_required_and_described() {
+    fn every_schema_property_is_required_or_optional_and_described() {
         fn walk(schema: &Value, path: &str) {
             if let Some(properties) = schema["properties"].as_object() {
                 let required: Vec<&str> = schema["required"]
@@ -418,7 +443,13 @@ mod tests {
                     .map(|v| v.as_str().unwrap())
                     .collect();
                 for (name, field) in properties {
-                    assert!(required.contains(&name.as_str()), "{path}.{name}");
+                    let optional = field["description"]
+                        .as_str()
+                        .is_some_and(|d| d.starts_with("Optional"));
+                    assert!(
+                        required.contains(&name.as_str()) != optional,
+                        "{path}.{name}: required unless described as optional"
+                    );
                     walk(field, &format!("{path}.{name}"));
                     walk(&field["items"], &format!("{path}.{name}[]"));
                 }

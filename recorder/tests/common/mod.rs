@@ -70,6 +70,7 @@ pub fn steps() -> Vec<Step> {
                         surface_normals: vec![[1.0, 0.0]],
                         surface_weights: vec![0.01],
                         surface_velocities: vec![[0.1, 0.0]],
+                        rigid: None,
                     }],
                 },
                 forces: Forces {
