@@ -15,19 +15,21 @@
 //!
 //! The update of step n (forces at t_{n−1}, states wanted at t_n = t_{n−1} + Δt):
 //!
-//! (M + m_a) (U_n − U_{n−1}) / Δt = F + m_a a_{n−k},   X_n = X_{n−1} + Δt (U_{n−1} + U_n) / 2,
-//! ((I_n + J_a) ω_n + L_n − H_{n−1} − J_a ω_{n−1}) / Δt = τ + J_a α_{n−k},   θ_n = θ_{n−1} + Δt (ω_{n−1} + ω_n) / 2,
+//! (M + m_a) (U_n − U_{n−1}) / Δt = F + m_a ΔU_{n−k} / Δt_{n−1},   X_n = X_{n−1} + Δt (U_{n−1} + U_n) / 2,
+//! ((I_n + J_a) ω_n + L_n − H_{n−1} − J_a ω_{n−1}) / Δt = τ + J_a Δω_{n−k} / Δt_{n−1},   θ_n = θ_{n−1} + Δt (ω_{n−1} + ω_n) / 2,
 //!
-//! with a_{n−k}, α_{n−k} the accelerations of the update k steps back. The
-//! fluid's force holds −m a of the fluid it accelerates (the added mass), late:
-//! it answers the acceleration of the update k = 1 step back when the fluid
-//! takes the new body state before it computes the force (wcsph), k = 2 when
-//! it takes it at the end of its step (the projection schemes,
-//! [`FluidAround::force_lag`]). The explicit update m_a = 0 then multiplies the
-//! acceleration by −m_true/M every k steps and diverges once the added mass
-//! exceeds the body's. An estimate m_a on the left and m_a a_{n−k} on the
-//! right cancels the lagged term: the factor becomes (m_a − m_true)/(M + m_a),
-//! stable while m_true < M + 2 m_a. The estimate is the
+//! with ΔU_{n−k}, Δω_{n−k} the velocity changes of the update k steps back and
+//! Δt_{n−1} = t_{n−1} − t_{n−2} the fluid's last step. The fluid's force holds
+//! the reaction −m ΔU / Δt_{n−1} of the fluid it had to set moving in its last
+//! step (the added mass m), late: it answers the velocity change of the update
+//! k = 1 step back when the fluid takes the new body state before it computes
+//! the force (wcsph), k = 2 when it takes it at the end of its step (the
+//! projection schemes, [`FluidAround::force_lag`]). The explicit update m_a = 0
+//! then multiplies the velocity change by −m_true/M every k steps (at a
+//! constant Δt) and diverges once the added mass exceeds the body's. An
+//! estimate m_a on the left and the lagged term on the right cancel it: the
+//! factor becomes (m_a − m_true)/(M + m_a), stable while m_true < M + 2 m_a,
+//! whatever the steps. The estimate is the
 //! potential-flow added mass of the ellipse of the body's length and largest
 //! thickness (semi-axes a = L/2, b): ρ π b² along the body, ρ π a² across,
 //! ρ π (a² − b²)² / 8 in rotation (Newman 1977, Marine Hydrodynamics §4.13),
@@ -176,8 +178,10 @@ pub(crate) struct FreeBody {
     rigid: RigidMotion,
     /// H/ρ, the angular momentum about the centre of mass.
     angular_momentum: f64,
-    /// a_x, a_y and α of the last two updates, the last first.
-    accelerations: [[f64; 3]; 2],
+    /// ΔU_x, ΔU_y and Δω of the last two updates, the last first.
+    increments: [[f64; 3]; 2],
+    /// Δt of the last update (0 before the first).
+    last_dt: f64,
     /// The deformation's moments at `time`.
     moments: Moments,
 }
@@ -210,7 +214,8 @@ impl FreeBody {
                 ..RigidMotion::default()
             },
             angular_momentum: config.density_ratio * moments.spin,
-            accelerations: [[0.0; 3]; 2],
+            increments: [[0.0; 3]; 2],
+            last_dt: 0.0,
             moments,
         }
     }
@@ -349,9 +354,15 @@ impl FreeBody {
             [along * c * c + across * s * s, (along - across) * s * c],
             [(along - across) * s * c, along * s * s + across * c * c],
         ];
-        let lagged = match fluid.force_lag {
-            ForceLag::One => self.accelerations[0],
-            ForceLag::Two => self.accelerations[1],
+        // The velocity change the fluid's force answers, over the fluid's last step.
+        let change = match fluid.force_lag {
+            ForceLag::One => self.increments[0],
+            ForceLag::Two => self.increments[1],
+        };
+        let lagged = if self.last_dt > 0.0 {
+            change.map(|d| d / self.last_dt)
+        } else {
+            [0.0; 3]
         };
         let previous = [lagged[0], lagged[1]];
         let rhs = [
@@ -381,20 +392,16 @@ impl FreeBody {
         ];
 
         // Rotation: H = I ω + L, dH/dt = τ, with the added inertia J_a.
-        let (omega, alpha, momentum) = if self.free.yaw {
+        let (omega, momentum) = if self.free.yaw {
             let inertia = self.density_ratio * after.inertia;
             let spin = self.density_ratio * after.spin;
             let omega = (self.angular_momentum - spin
                 + spin_added * rigid.angular_velocity
                 + dt * (torque + spin_added * lagged[2]))
                 / (inertia + spin_added);
-            (
-                omega,
-                (omega - rigid.angular_velocity) / dt,
-                inertia * omega + spin,
-            )
+            (omega, inertia * omega + spin)
         } else {
-            (0.0, 0.0, self.density_ratio * after.spin)
+            (0.0, self.density_ratio * after.spin)
         };
         self.rigid = RigidMotion {
             position: x,
@@ -403,7 +410,15 @@ impl FreeBody {
             angular_velocity: omega,
         };
         self.angular_momentum = momentum;
-        self.accelerations = [[a[0], a[1], alpha], self.accelerations[0]];
+        self.increments = [
+            [
+                u[0] - rigid.velocity[0],
+                u[1] - rigid.velocity[1],
+                omega - rigid.angular_velocity,
+            ],
+            self.increments[0],
+        ];
+        self.last_dt = dt;
         self.time = to;
         self.moments = after;
         Ok(())
