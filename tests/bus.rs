@@ -119,13 +119,19 @@ const FISH: [&str; 6] = [
     "output.png=false",
 ];
 
-#[test]
-fn three_processes_on_two_threads_equal_the_standalone_run_on_one_bit_for_bit() {
-    let dir = temp_dir("identical");
+/// Runs `scene` with `args` over the bus on 2 threads and standalone on 1,
+/// checks that both give the same state hash and the same body states in
+/// their logs, and returns the two run directories' parent and the states.
+fn bus_equals_standalone(
+    name: &str,
+    scene: &str,
+    args: &[&str],
+) -> (PathBuf, Vec<Vec<protocol::wire::BodyStateMsg>>) {
+    let dir = temp_dir(name);
     let run = |out: &Path, standalone: bool| {
         let mut c = tisph();
-        c.args(["run", "fish_single", "--quiet"])
-            .args(FISH)
+        c.args(["run", scene, "--quiet"])
+            .args(args)
             .arg("--out")
             .arg(out);
         // Different thread counts too: each particle sums its neighbours in
@@ -184,7 +190,46 @@ fn three_processes_on_two_threads_equal_the_standalone_run_on_one_bit_for_bit() 
             .map(|s| s.bodies)
             .collect()
     };
-    assert_eq!(states(&from_bus), states(&from_alone));
+    let (states_bus, states_alone) = (states(&from_bus), states(&from_alone));
+    assert_eq!(states_bus, states_alone);
+    (dir, states_bus)
+}
+
+#[test]
+fn three_processes_on_two_threads_equal_the_standalone_run_on_one_bit_for_bit() {
+    let (dir, _) = bus_equals_standalone("identical", "fish_single", &FISH);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn free_swimmer_over_the_bus_equals_the_standalone_run_bit_for_bit() {
+    // The body node and the standalone link both move the eel with the forces
+    // of the step requests, through the same library call.
+    let args = [
+        "--set",
+        "resolution.dx=0.05",
+        "--set",
+        "time.end=0.3",
+        "--set",
+        "output.png=false",
+        "--set",
+        "domain.size=[5.0, 2.0]",
+        "--set",
+        "bodies.0.position=[3.5, 1.0]",
+    ];
+    let (dir, states) = bus_equals_standalone("free-swim", "fish_free_swim", &args);
+    let rigid: Vec<_> = states
+        .iter()
+        .map(|s| s[0].rigid.expect("a free swimmer"))
+        .collect();
+    assert_eq!(rigid[0].velocity, [0.0, 0.0]);
+    // The forces moved it (which way during the ramp is the fluid's business).
+    let last = rigid.last().unwrap();
+    assert!(last.velocity[0] != 0.0, "{last:?}");
+    let motion =
+        |run: &str| std::fs::read_to_string(dir.join(run).join("body_motion.csv")).unwrap();
+    assert_eq!(motion("bus"), motion("standalone"));
+    assert_eq!(motion("bus").lines().count(), states.len() + 1);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

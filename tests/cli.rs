@@ -122,6 +122,15 @@ fn bad_input_gives_errors_that_name_the_cause() {
     let (code, err) = run(&["cavity_re100", "--set", "resolution.dx=-1"]);
     assert_eq!(code, Some(2));
     assert!(err.contains("resolution.dx"), "{err}");
+    let (code, err) = run(&["fish_free_swim", "--set", "bodies.0.density_ratio=-1"]);
+    assert_eq!(code, Some(2));
+    assert!(
+        err.contains("bodies[0].density_ratio") && err.contains("got -1"),
+        "{err}"
+    );
+    let (code, err) = run(&["fish_free_swim", "--set", "bodies.0.free=[\"heave\"]"]);
+    assert_eq!(code, Some(2));
+    assert!(err.contains("heave") && err.contains("surge"), "{err}");
 }
 
 #[test]

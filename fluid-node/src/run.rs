@@ -10,6 +10,7 @@ use crate::output::chart::{AxisScale, ChartSpec, Series, SeriesStyle, write_line
 use crate::output::fields::write_field_pngs;
 use crate::output::ghia::{GhiaErrors, GhiaReference};
 use crate::output::stream::{VortexCentre, stream_function, vortex_centres};
+use crate::output::swimming::{SwimmerSummary, SwimmingLog};
 use crate::output::vtk::VtkSeries;
 use crate::output::{ParticleView, data_dir};
 use crate::particles::Kind;
@@ -88,6 +89,9 @@ pub struct Summary {
     /// What the coupling with the bodies and the log cost and saw.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub coupling: Option<CouplingStats>,
+    /// The speed each free swimmer reached (see `body_motion.csv`).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub swimming: Vec<SwimmerSummary>,
     pub outputs: Vec<String>,
 }
 
@@ -195,6 +199,8 @@ pub fn run_scene(
     let has_bodies = !config.bodies.is_empty();
     let mut force_rows = String::from("t,body,fx,fy,torque,power\n");
     let mut force_series: Vec<Vec<(f64, f64)>> = vec![Vec::new(); 2 * config.bodies.len()];
+    let mut swimming = SwimmingLog::new(&config.bodies, config.fluid.viscosity());
+    swimming.record(sim.time, sim.bodies.states.iter().map(|s| s.rigid.as_ref()));
     let end = config.time.end;
     let mut outputs: Vec<PathBuf> = Vec::new();
     let mut vtk = (config.output.vtk_interval > 0.0).then(|| VtkSeries::new(out_dir, "particles"));
@@ -275,6 +281,7 @@ pub fn run_scene(
                 force_series[2 * b].push((sim.time, f.fx));
                 force_series[2 * b + 1].push((sim.time, f.fy));
             }
+            swimming.record(sim.time, sim.bodies.states.iter().map(|s| s.rigid.as_ref()));
             let forces = Forces {
                 header: header.clone(),
                 forces: sim.body_forces.clone(),
@@ -432,6 +439,9 @@ pub fn run_scene(
             write_line_chart(&png, &csv, &spec, &coefficients)?;
             outputs.extend([png, csv]);
         }
+        if !swimming.is_empty() {
+            outputs.extend(swimming.write(out_dir, &config.scene)?);
+        }
     }
 
     let mut ghia = None;
@@ -547,6 +557,7 @@ pub fn run_scene(
         sound_speed: sim.sound_speed(),
         timing: sim.timing.clone(),
         coupling,
+        swimming: swimming.summary(),
         outputs: outputs
             .iter()
             .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))

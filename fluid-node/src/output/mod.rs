@@ -9,6 +9,7 @@ pub mod fields;
 pub mod ghia;
 pub mod grid;
 pub mod stream;
+pub mod swimming;
 mod text;
 pub mod vtk;
 
