@@ -7,7 +7,9 @@
 //! ```
 //!
 //! For each request of step n (in order from 0) it publishes `BodyStates` of
-//! step n at the request's `next_time` on `tisph/<run>/step/bodies/<NODE>`. A
+//! step n at the request's `next_time` on `tisph/<run>/step/bodies/<NODE>`,
+//! free swimmers moved first by the request's forces ([`SceneBodies::answer`],
+//! the same call as a standalone run's; an error there ends the node, exit 1). A
 //! request that is malformed, repeated, late, early or of another run is
 //! reported on stderr, counted and not answered. It stops when the fluid
 //! node's diagnostics end the run (exit 0), when the fluid node's liveliness
