@@ -406,26 +406,11 @@ fn pareto(quick: bool, out: &std::path::Path) -> Result<ExitCode> {
                     row.status
                 );
                 rows.push(row);
+                // After every run, so that an interrupted sweep keeps what it measured.
+                write_pareto_csv(&rows, &out.join("pareto.csv"))?;
             }
         }
     }
-    let mut csv =
-        String::from("scheme,re,dx,particles,steps,cpu_seconds,wall_seconds,max_err,rms_err\n");
-    for r in &rows {
-        csv.push_str(&format!(
-            "{},{},{},{},{},{:.3},{:.3},{:.6},{:.6}\n",
-            r.scheme,
-            r.re,
-            r.dx,
-            r.particles,
-            r.steps,
-            r.cpu_seconds,
-            r.wall_seconds,
-            r.max_err,
-            r.rms_err
-        ));
-    }
-    std::fs::write(out.join("pareto.csv"), csv)?;
     for &re in reynolds {
         let here: Vec<&ParetoRow> = rows
             .iter()
@@ -482,6 +467,27 @@ fn pareto(quick: bool, out: &std::path::Path) -> Result<ExitCode> {
     }
     println!("wrote {}", out.join("pareto.csv").display());
     Ok(ExitCode::SUCCESS)
+}
+
+/// `pareto.csv`: one row per run.
+fn write_pareto_csv(rows: &[ParetoRow], path: &std::path::Path) -> Result<()> {
+    let mut csv =
+        String::from("scheme,re,dx,particles,steps,cpu_seconds,wall_seconds,max_err,rms_err\n");
+    for r in rows {
+        csv.push_str(&format!(
+            "{},{},{},{},{},{:.3},{:.3},{:.6},{:.6}\n",
+            r.scheme,
+            r.re,
+            r.dx,
+            r.particles,
+            r.steps,
+            r.cpu_seconds,
+            r.wall_seconds,
+            r.max_err,
+            r.rms_err
+        ));
+    }
+    std::fs::write(path, csv).with_context(|| format!("writing {}", path.display()))
 }
 
 /// Particle disorder (RMS of C − 1, see `Simulation::disorder`) above which a
