@@ -4,6 +4,7 @@
 mod bench;
 mod coupling_bench;
 mod launcher;
+mod replay;
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
@@ -67,6 +68,9 @@ enum Command {
         #[arg(short = 'o', long)]
         output: Option<PathBuf>,
     },
+    /// Re-publish a recorded run on the bus as if live, or re-simulate its
+    /// fluid from the recorded body states (--fluid).
+    Replay(replay::ReplayArgs),
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -142,39 +146,15 @@ fn run(args: RunArgs) -> Result<ExitCode> {
         .out
         .clone()
         .unwrap_or_else(|| Path::new("out").join(&config.scene));
-    let bar = if args.quiet {
-        ProgressBar::hidden()
-    } else {
-        let bar = ProgressBar::with_draw_target(Some(1000), ProgressDrawTarget::stderr());
-        if !std::io::stderr().is_terminal() {
-            bar.set_draw_target(ProgressDrawTarget::hidden());
-        }
-        bar.set_style(
-            ProgressStyle::with_template("{prefix} [{bar:30}] {msg} ETA {eta}")
-                .context("progress template")?
-                .progress_chars("=> "),
-        );
-        bar.set_prefix(config.scene.clone());
-        bar
-    };
+    let bar = progress_bar(&config.scene, args.quiet)?;
     // The first Ctrl-C stops the run cleanly (outputs and log written), a second ends tisph.
     let stop = protocol::node::stop_on_signals().context("handling SIGINT and SIGTERM")?;
     let ok = if args.standalone {
-        let mut on_progress = |p: &Progress| {
-            bar.set_position((1000.0 * p.time / p.end).round() as u64);
-            bar.set_message(format!(
-                "t = {:.3}/{:.3}, step {}, {:.0} steps/s",
-                p.time,
-                p.end,
-                p.steps,
-                p.steps as f64 / p.elapsed.max(1e-9)
-            ));
-        };
         let outcome = run_standalone(
             config.clone(),
             &out,
             RunId::new(&run_id)?,
-            &mut on_progress,
+            &mut bar_progress(&bar),
             &stop,
         )?;
         bar.finish_and_clear();
@@ -202,6 +182,39 @@ fn run(args: RunArgs) -> Result<ExitCode> {
     } else {
         ExitCode::from(1)
     })
+}
+
+/// The progress bar of a run on a terminal (hidden when `quiet` or when
+/// stderr is not a terminal).
+fn progress_bar(prefix: &str, quiet: bool) -> Result<ProgressBar> {
+    if quiet {
+        return Ok(ProgressBar::hidden());
+    }
+    let bar = ProgressBar::with_draw_target(Some(1000), ProgressDrawTarget::stderr());
+    if !std::io::stderr().is_terminal() {
+        bar.set_draw_target(ProgressDrawTarget::hidden());
+    }
+    bar.set_style(
+        ProgressStyle::with_template("{prefix} [{bar:30}] {msg} ETA {eta}")
+            .context("progress template")?
+            .progress_chars("=> "),
+    );
+    bar.set_prefix(prefix.to_string());
+    Ok(bar)
+}
+
+/// A progress callback of a run in this process that moves `bar`.
+fn bar_progress(bar: &ProgressBar) -> impl FnMut(&Progress) + '_ {
+    move |p: &Progress| {
+        bar.set_position((1000.0 * p.time / p.end).round() as u64);
+        bar.set_message(format!(
+            "t = {:.3}/{:.3}, step {}, {:.0} steps/s",
+            p.time,
+            p.end,
+            p.steps,
+            p.steps as f64 / p.elapsed.max(1e-9)
+        ));
+    }
 }
 
 /// The one-paragraph result of a run, from its summary.json.
@@ -319,6 +332,7 @@ fn main() -> ExitCode {
         }
         Command::Scenes => scenes(),
         Command::Recover { log, output } => recover(&log, output),
+        Command::Replay(args) => replay::replay(args),
         Command::Bench { what } => bench::run(what),
     };
     match result {

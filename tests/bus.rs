@@ -55,6 +55,45 @@ fn node(kind: &str, args: &[&str]) -> Child {
         .unwrap()
 }
 
+/// The recorder, body node and fluid node of a fish_single run `run` on
+/// `bus`, logging into `out`, with `sets` as extra `--set` arguments; the
+/// fluid node reports its progress on stdout.
+fn fish_nodes(run: &str, bus: &str, out: &str, sets: &[&str]) -> (Child, Child, Child) {
+    let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/fish_single.toml");
+    let recorder = node(
+        "recorder",
+        &["--run-id", run, "--out", out, "--bus-config", bus],
+    );
+    let body = node(
+        "body",
+        &[
+            &[scene, "--run-id", run, "--bus-config", bus][..],
+            &["--wait-for", "recorder"],
+            sets,
+        ]
+        .concat(),
+    );
+    let fluid = node(
+        "fluid",
+        &[
+            &[
+                scene,
+                "--run-id",
+                run,
+                "--bus-config",
+                bus,
+                "--out",
+                out,
+                "--progress",
+            ][..],
+            &["--wait-for", "recorder", "--wait-for", "bodies"],
+            sets,
+        ]
+        .concat(),
+    );
+    (recorder, body, fluid)
+}
+
 /// Reads the fluid node's progress lines until it reports `steps` steps.
 fn wait_for_steps(stdout: ChildStdout, steps: u64) -> std::thread::JoinHandle<()> {
     let (sender, receiver) = std::sync::mpsc::channel();
@@ -185,6 +224,165 @@ fn three_processes_on_two_threads_equal_the_standalone_run_on_one_bit_for_bit() 
             .collect()
     };
     assert_eq!(states(&from_bus), states(&from_alone));
+
+    // The bus run's fluid again, from its log alone: the same end state.
+    let o = tisph()
+        .args(["replay", "--fluid", "--quiet", "--out"])
+        .arg(dir.join("replay"))
+        .arg(bus.join("run.mcap"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        summary(&dir.join("replay"))["final_state_hash"],
+        b["final_state_hash"]
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_replayed_log_reaches_a_recorder_as_a_live_run_under_a_new_run_id() {
+    let dir = temp_dir("republish");
+    let original = dir.join("original");
+    let o = tisph()
+        .args(["run", "fish_single", "--quiet", "--standalone"])
+        .args(FISH)
+        .args(["--set", "output.frames=2", "--out"])
+        .arg(&original)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (bus, _) = bus_file(&dir);
+    let bus = bus.to_str().unwrap();
+    let again = dir.join("again");
+    let mut recorder = node(
+        "recorder",
+        &[
+            "--run-id",
+            "again",
+            "--out",
+            again.to_str().unwrap(),
+            "--bus-config",
+            bus,
+        ],
+    );
+    let o = tisph()
+        .args([
+            "replay",
+            "--speed",
+            "0",
+            "--run-id",
+            "again",
+            "--wait-for",
+            "recorder",
+        ])
+        .args(["--bus-config", bus])
+        .arg(original.join("run.mcap"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let status = wait_within(&mut recorder, Duration::from_secs(30), "the recorder");
+    assert!(status.success(), "{}", stderr_of(&mut recorder));
+    let (a, b) = (
+        read_log(&original.join("run.mcap")),
+        read_log(&again.join("run.mcap")),
+    );
+    let renamed: Vec<String> = a
+        .iter()
+        .map(|(t, _)| t.replacen(t.split('/').nth(1).unwrap(), "again", 1))
+        .collect();
+    // The recorder adds its own liveliness; everything else arrives, in order.
+    let received: Vec<&(String, Vec<u8>)> =
+        b.iter().filter(|(t, _)| !t.contains("/alive/")).collect();
+    assert_eq!(
+        received.iter().map(|(t, _)| t.clone()).collect::<Vec<_>>(),
+        renamed
+    );
+    for ((topic, x), (_, y)) in a.iter().zip(received) {
+        if topic.ends_with("/frame") {
+            assert_eq!(x, y, "frames carry no run id: the same bytes");
+        } else if topic.contains("/step/request") {
+            let decode = |p: &[u8]| {
+                let mut m: protocol::wire::StepRequest = protocol::wire::decode(p).unwrap();
+                m.header.run_id.clear();
+                protocol::wire::encode(&m)
+            };
+            assert_eq!(decode(x), decode(y));
+        } else if topic.contains("/step/bodies/") {
+            let decode = |p: &[u8]| {
+                let mut m: protocol::wire::BodyStates = protocol::wire::decode(p).unwrap();
+                m.header.run_id.clear();
+                protocol::wire::encode(&m)
+            };
+            assert_eq!(decode(x), decode(y));
+        } else if topic.ends_with("/run_info") {
+            let decode = |p: &[u8]| {
+                let mut m: protocol::wire::RunInfo = protocol::wire::decode(p).unwrap();
+                m.header.run_id.clear();
+                m
+            };
+            assert_eq!(decode(x), decode(y));
+        } else {
+            let json = |p: &[u8]| {
+                let mut v: serde_json::Value = serde_json::from_slice(p).unwrap();
+                v["header"]["run_id"] = serde_json::Value::Null;
+                v
+            };
+            assert_eq!(json(x), json(y), "{topic}");
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_killed_recorder_leaves_a_log_that_recover_makes_readable_to_python() {
+    let python = std::env::var("PYTHON").unwrap_or_else(|_| "python3".to_string());
+    let dir = temp_dir("kill-recorder");
+    let (bus, _) = bus_file(&dir);
+    let bus = bus.to_str().unwrap();
+    let out = dir.to_str().unwrap();
+    let sets = ["--set", "resolution.dx=0.05", "--set", "time.end=30"];
+    let (mut recorder, mut body, mut fluid) = fish_nodes(
+        "killrec",
+        bus,
+        out,
+        &[&sets[..], &["--set", "output.png=false"]].concat(),
+    );
+    let reader = wait_for_steps(fluid.stdout.take().unwrap(), 20);
+    // Past the recorder's 1 s flush interval, so whole chunks are on disk.
+    std::thread::sleep(Duration::from_millis(2500));
+    recorder.kill().unwrap();
+    let status = wait_within(&mut fluid, Duration::from_secs(30), "the fluid node");
+    assert_eq!(status.code(), Some(1), "{}", stderr_of(&mut fluid));
+    reader.join().unwrap();
+    let _ = wait_within(&mut body, Duration::from_secs(30), "the body node");
+    let _ = recorder.wait();
+    let log = dir.join("run.mcap");
+    let o = tisph().arg("recover").arg(&log).output().unwrap();
+    let report = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(report.contains("damage from byte"), "{report}");
+    let kept: usize = report
+        .split("kept ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("{report}"));
+    assert!(kept > 40, "{report}");
+    // The Python reader with its defaults (summary and index) reads every kept message.
+    let script = "import sys\nfrom mcap.reader import make_reader\n\
+        print(sum(1 for _ in make_reader(open(sys.argv[1], 'rb')).iter_messages()))";
+    let py = Command::new(&python)
+        .args(["-c", script])
+        .arg(dir.join("run.recovered.mcap"))
+        .output()
+        .unwrap();
+    assert!(
+        py.status.success(),
+        "{}",
+        String::from_utf8_lossy(&py.stderr)
+    );
+    assert_eq!(String::from_utf8_lossy(&py.stdout).trim(), kept.to_string());
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -194,38 +392,11 @@ fn killing_the_body_node_stops_the_run_and_keeps_the_log() {
     let (bus, _) = bus_file(&dir);
     let bus = bus.to_str().unwrap();
     let out = dir.to_str().unwrap();
-    let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/fish_single.toml");
-    let long = ["--set", "resolution.dx=0.05", "--set", "output.png=false"];
-    let mut recorder = node(
-        "recorder",
-        &["--run-id", "kill", "--out", out, "--bus-config", bus],
-    );
-    let mut body = node(
-        "body",
-        &[
-            &[scene, "--run-id", "kill", "--bus-config", bus][..],
-            &["--wait-for", "recorder"],
-            &long,
-        ]
-        .concat(),
-    );
-    let mut fluid = node(
-        "fluid",
-        &[
-            &[
-                scene,
-                "--run-id",
-                "kill",
-                "--bus-config",
-                bus,
-                "--out",
-                out,
-                "--progress",
-            ][..],
-            &["--wait-for", "recorder", "--wait-for", "bodies"],
-            &long,
-        ]
-        .concat(),
+    let (mut recorder, mut body, mut fluid) = fish_nodes(
+        "kill",
+        bus,
+        out,
+        &["--set", "resolution.dx=0.05", "--set", "output.png=false"],
     );
     let reader = wait_for_steps(fluid.stdout.take().unwrap(), 20);
     body.kill().unwrap();

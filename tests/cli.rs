@@ -156,3 +156,133 @@ fn recover_rewrites_a_truncated_log_and_says_where_the_damage_began() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("not an MCAP file"));
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// Runs fish_single coarsely in one process to `end` into `out`; returns its summary.
+fn fish_run(out: &std::path::Path, end: f64) -> serde_json::Value {
+    let status = tisph()
+        .args(["run", "fish_single", "--quiet", "--standalone"])
+        .args(["--set", "resolution.dx=0.05", "--set"])
+        .arg(format!("time.end={end}"))
+        .args(["--set", "output.png=false", "--set", "output.frames=3"])
+        .arg("--out")
+        .arg(out)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    summary(out)
+}
+
+fn summary(out: &std::path::Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(out.join("summary.json")).unwrap();
+    serde_json::from_str(&text).unwrap()
+}
+
+#[test]
+fn replay_fluid_re_simulates_the_recorded_run_bit_for_bit() {
+    let dir = temp_dir("replay-fluid");
+    let original = fish_run(&dir.join("original"), 0.1);
+    let log = dir.join("original/run.mcap");
+    let o = tisph()
+        .args(["replay", "--fluid", "--quiet", "--out"])
+        .arg(dir.join("replay"))
+        .arg(&log)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    let replayed = summary(&dir.join("replay"));
+    assert_eq!(replayed["coupling"]["mode"], "replay");
+    assert_eq!(replayed["steps"], original["steps"]);
+    assert_eq!(replayed["final_state_hash"], original["final_state_hash"]);
+    assert!(err.contains("bit-identical to the recording's"), "{err}");
+
+    // A scene setting changed: the replay stops at the first differing request.
+    let o = tisph()
+        .args([
+            "replay",
+            "--fluid",
+            "--quiet",
+            "--set",
+            "solver.cfl=0.2",
+            "--out",
+        ])
+        .arg(dir.join("changed"))
+        .arg(&log)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let status = summary(&dir.join("changed"))["status"].to_string();
+    assert!(
+        status.contains("diverged from the recording at step 1"),
+        "{status}"
+    );
+
+    // Another scene than the log's: refused before anything runs.
+    let o = tisph()
+        .args(["replay", "--fluid", "--config", "cavity_re100"])
+        .arg(&log)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("records scene \"fish_single\""), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn replay_of_a_truncated_log_says_where_it_stopped() {
+    let dir = temp_dir("replay-cut");
+    // Long enough for the log to have a few chunks, the last of them cut.
+    let original = fish_run(&dir.join("original"), 0.3);
+    let log = std::fs::read(dir.join("original/run.mcap")).unwrap();
+    let cut = dir.join("cut.mcap");
+    std::fs::write(&cut, &log[..log.len() * 6 / 10]).unwrap();
+    let o = tisph()
+        .args(["replay", "--fluid", "--quiet", "--out"])
+        .arg(dir.join("replay"))
+        .arg(&cut)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("is truncated"), "{err}");
+    let replayed = summary(&dir.join("replay"));
+    let status = replayed["status"].to_string();
+    assert!(status.contains("which the log does not hold"), "{status}");
+    assert!(status.contains("the log is cut at byte"), "{status}");
+    assert!(replayed["steps"].as_u64().unwrap() < original["steps"].as_u64().unwrap());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn replay_refuses_a_log_of_another_protocol_version() {
+    let dir = temp_dir("replay-version");
+    fish_run(&dir.join("original"), 0.05);
+    let bytes = std::fs::read(dir.join("original/run.mcap")).unwrap();
+    // The same messages under metadata that says protocol version 99.
+    let other = dir.join("v99.mcap");
+    let mut writer = mcap::Writer::new(std::io::BufWriter::new(
+        std::fs::File::create(&other).unwrap(),
+    ))
+    .unwrap();
+    let metadata = mcap::records::Metadata {
+        name: "tisph".into(),
+        metadata: [("run_id", "r"), ("protocol_version", "99")]
+            .into_iter()
+            .map(|(k, v)| (k.to_string(), v.to_string()))
+            .collect(),
+    };
+    writer.write_metadata(&metadata).unwrap();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        writer.write(&m.unwrap()).unwrap();
+    }
+    writer.finish().unwrap();
+    drop(writer);
+    for args in [&["replay", "--fluid"][..], &["replay", "--speed", "0"][..]] {
+        let o = tisph().args(args).arg(&other).output().unwrap();
+        assert_eq!(o.status.code(), Some(2));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("protocol version 99"), "{err}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

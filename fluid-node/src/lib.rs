@@ -18,6 +18,7 @@ pub mod particles;
 pub mod pressure_fem;
 pub mod pressure_sph;
 pub mod projection;
+pub mod replay;
 pub mod run;
 pub mod sampling;
 pub mod scene;

@@ -9,11 +9,12 @@
 //! body node and a recorder in other processes. The solver sees the same body
 //! states bit for bit either way.
 
+use crate::replay::RecordedSteps;
 use anyhow::{Context, Result};
 use body_node::{Body, BodyState};
 use protocol::config::SceneConfig;
 use protocol::wire::{
-    BodyStates, Diagnostics, Forces, Header, NodeName, ParticleFrame, RunId, StepRequest,
+    BodyStates, Diagnostics, Forces, Header, NodeName, ParticleFrame, RunId, RunInfo, StepRequest,
 };
 use recorder::{FILE_NAME, McapRecorder, RecorderOptions, RecordingSummary, now_ns};
 use serde::Serialize;
@@ -153,6 +154,8 @@ pub trait Link {
     /// Sends step request `request` and returns the states of every body of
     /// the scene at its `next_time` (bodies in any order; the run checks them).
     fn exchange(&mut self, request: &StepRequest) -> Result<BodyStates, LinkError>;
+    /// Publishes which scene the run is; the first message of a run.
+    fn run_info(&mut self, m: &RunInfo) -> Result<(), LinkError>;
     /// Publishes the forces of a step.
     fn forces(&mut self, m: &Forces) -> Result<(), LinkError>;
     /// Publishes the diagnostics of a step; the one with an end status is the last message.
@@ -201,11 +204,23 @@ impl Tally {
     }
 }
 
-/// A standalone run: bodies from the body-node library, messages into `run.mcap`.
+/// Where a local link's body states come from.
+enum BodySource {
+    /// The body-node library: the scene's prescribed kinematics.
+    Library(Vec<Body>),
+    /// A recorded run's body states (`tisph replay --fluid`), for the bodies named.
+    Recorded {
+        steps: RecordedSteps,
+        bodies: Vec<String>,
+    },
+}
+
+/// A run in this process: bodies from the body-node library (a standalone
+/// run) or from a recorded run (a replay), messages into `run.mcap`.
 pub struct LocalLink {
     run: RunId,
     node: NodeName,
-    bodies: Vec<Body>,
+    source: BodySource,
     recorder: Option<McapRecorder>,
     tally: Tally,
 }
@@ -220,13 +235,28 @@ impl LocalLink {
             .map(|b| Body::new(b, config.resolution.dx, &data))
             .collect::<Result<Vec<_>, _>>()
             .context("sampling the bodies")?;
+        Self::create(BodySource::Library(bodies), run, out_dir)
+    }
+
+    /// Serves the body states of `steps` to the bodies of `config`, and creates `out_dir/run.mcap`.
+    pub fn replaying(
+        config: &SceneConfig,
+        steps: RecordedSteps,
+        run: RunId,
+        out_dir: &Path,
+    ) -> Result<Self> {
+        let bodies = config.bodies.iter().map(|b| b.name.clone()).collect();
+        Self::create(BodySource::Recorded { steps, bodies }, run, out_dir)
+    }
+
+    fn create(source: BodySource, run: RunId, out_dir: &Path) -> Result<Self> {
         let path = out_dir.join(FILE_NAME);
         let recorder = McapRecorder::create(&path, &run, &RecorderOptions::default())
             .with_context(|| format!("creating {}", path.display()))?;
         Ok(Self {
             run,
             node: NodeName::new(BODY_NODE).expect("a valid node name"),
-            bodies,
+            source,
             recorder: Some(recorder),
             tally: Tally::default(),
         })
@@ -252,13 +282,15 @@ impl Link for LocalLink {
     fn exchange(&mut self, request: &StepRequest) -> Result<BodyStates, LinkError> {
         let started = Instant::now();
         let t = request.next_time;
-        let states = BodyStates {
-            header: Header::new(&self.run, request.header.step, t),
-            bodies: self
-                .bodies
-                .iter()
-                .map(|b| b.state(t).to_message(b.name(), b.particle_volumes()))
-                .collect(),
+        let states = match &self.source {
+            BodySource::Library(bodies) => BodyStates {
+                header: Header::new(&self.run, request.header.step, t),
+                bodies: bodies
+                    .iter()
+                    .map(|b| b.state(t).to_message(b.name(), b.particle_volumes()))
+                    .collect(),
+            },
+            BodySource::Recorded { steps, bodies } => steps.answer(request, &self.run, bodies)?,
         };
         let elapsed = started.elapsed().as_secs_f64();
         self.tally.wait_seconds += elapsed;
@@ -276,6 +308,14 @@ impl Link for LocalLink {
         self.tally.states_bytes.push(states_bytes as f64);
         self.tally.messages_sent += 2;
         Ok(states)
+    }
+
+    fn run_info(&mut self, m: &RunInfo) -> Result<(), LinkError> {
+        self.log()?
+            .record_run_info(m, now_ns())
+            .map_err(log_error)?;
+        self.tally.messages_sent += 1;
+        Ok(())
     }
 
     fn forces(&mut self, m: &Forces) -> Result<(), LinkError> {
@@ -308,9 +348,11 @@ impl Link for LocalLink {
             .ok_or_else(|| LinkError::Transport("the log is already closed".to_string()))?
             .finish()
             .map_err(log_error)?;
-        let mut stats = self
-            .tally
-            .stats("standalone", &self.run, Rejected::default());
+        let mode = match self.source {
+            BodySource::Library(_) => "standalone",
+            BodySource::Recorded { .. } => "replay",
+        };
+        let mut stats = self.tally.stats(mode, &self.run, Rejected::default());
         stats.log = Some(LogSummary::from(&summary));
         Ok(stats)
     }

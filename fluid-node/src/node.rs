@@ -25,7 +25,7 @@ use protocol::config::SceneConfig;
 use protocol::node::{BusArgs, SceneArgs, WaitArgs, parse_args, stop_on_signals};
 use protocol::wire::{
     self, Arrival, BodyStateMsg, BodyStates, Diagnostics, Forces, Header, NodeName, ParticleFrame,
-    RunId, SequenceCheck, StepRequest,
+    RunId, RunInfo, SequenceCheck, StepRequest,
     keys::{self, Topic},
 };
 use protocol::zenoh::liveliness::LivelinessToken;
@@ -128,6 +128,7 @@ pub struct BusLink {
     forces: Publisher<'static>,
     diagnostics: Publisher<'static>,
     frame: Publisher<'static>,
+    run_info: Publisher<'static>,
     _token: LivelinessToken,
     /// The scene's body names, in order.
     bodies: Vec<String>,
@@ -175,6 +176,7 @@ impl BusLink {
             forces: publisher(keys::forces(&run))?,
             diagnostics: publisher(keys::diagnostics(&run))?,
             frame: publisher(keys::frame(&run))?,
+            run_info: publisher(keys::run_info(&run))?,
             _token: announce(
                 &session,
                 &run,
@@ -311,22 +313,16 @@ impl BusLink {
             }
         }
     }
+}
 
-    fn put(&mut self, publisher: Topic, payload: Vec<u8>) -> Result<usize, LinkError> {
-        let bytes = payload.len();
-        let p = match publisher {
-            Topic::StepRequest => &self.request,
-            Topic::Forces => &self.forces,
-            Topic::Diagnostics => &self.diagnostics,
-            Topic::Frame => &self.frame,
-            Topic::BodyStates(_) => unreachable!("the fluid node never publishes body states"),
-        };
-        p.put(payload).wait().map_err(|e| {
-            LinkError::Transport(format!("cannot publish on {}: {e}", p.key_expr()))
-        })?;
-        self.tally.messages_sent += 1;
-        Ok(bytes)
-    }
+/// Publishes `payload` on `p`; returns its size in bytes.
+fn put(p: &Publisher<'static>, tally: &mut Tally, payload: Vec<u8>) -> Result<usize, LinkError> {
+    let bytes = payload.len();
+    p.put(payload)
+        .wait()
+        .map_err(|e| LinkError::Transport(format!("cannot publish on {}: {e}", p.key_expr())))?;
+    tally.messages_sent += 1;
+    Ok(bytes)
 }
 
 /// The body states one exchange waits for.
@@ -359,7 +355,7 @@ impl Link for BusLink {
             self.peer_timeout
         };
         let deadline = started + limit;
-        self.put(Topic::StepRequest, payload.clone())?;
+        put(&self.request, &mut self.tally, payload.clone())?;
         let mut last_sent = Instant::now();
         while wanted.got.len() < self.bodies.len() {
             let now = Instant::now();
@@ -391,7 +387,7 @@ impl Link for BusLink {
                 Ok(event) => self.handle(event, Some(&mut wanted))?,
                 Err(RecvTimeoutError::Timeout) => {
                     if first && wanted.got.is_empty() && last_sent.elapsed() >= START_RESEND {
-                        self.put(Topic::StepRequest, payload.clone())?;
+                        put(&self.request, &mut self.tally, payload.clone())?;
                         last_sent = Instant::now();
                     }
                 }
@@ -413,8 +409,12 @@ impl Link for BusLink {
         })
     }
 
+    fn run_info(&mut self, m: &RunInfo) -> Result<(), LinkError> {
+        put(&self.run_info, &mut self.tally, wire::encode(m)).map(|_| ())
+    }
+
     fn forces(&mut self, m: &Forces) -> Result<(), LinkError> {
-        self.put(Topic::Forces, wire::encode(m)).map(|_| ())
+        put(&self.forces, &mut self.tally, wire::encode(m)).map(|_| ())
     }
 
     fn diagnostics(&mut self, m: &Diagnostics) -> Result<(), LinkError> {
@@ -422,11 +422,11 @@ impl Link for BusLink {
         while let Ok(event) = self.stream.events.try_recv() {
             self.handle(event, None)?;
         }
-        self.put(Topic::Diagnostics, wire::encode(m)).map(|_| ())
+        put(&self.diagnostics, &mut self.tally, wire::encode(m)).map(|_| ())
     }
 
     fn frame(&mut self, m: &ParticleFrame) -> Result<(), LinkError> {
-        let bytes = self.put(Topic::Frame, wire::encode(m))?;
+        let bytes = put(&self.frame, &mut self.tally, wire::encode(m))?;
         self.tally.frame_bytes.push(bytes as f64);
         Ok(())
     }

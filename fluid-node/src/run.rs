@@ -21,7 +21,7 @@ use anyhow::{Context, Result};
 use protocol::bodies::{BodyConfig, Motion, Shape};
 use protocol::config::SceneConfig;
 use protocol::wire::{
-    Diagnostics, Forces, Header, KIND_BODY, KIND_FLUID, KIND_WALL, ParticleFrame, RunId,
+    Diagnostics, Forces, Header, KIND_BODY, KIND_FLUID, KIND_WALL, ParticleFrame, RunId, RunInfo,
     STATUS_FINISHED, STATUS_RUNNING, StepRequest,
 };
 use serde::Serialize;
@@ -584,6 +584,12 @@ fn drag_scales(body: &BodyConfig) -> Option<(f64, f64, [f64; 2])> {
 
 /// The simulation at t = 0: the body states of step 0 come through the link.
 fn start(config: &SceneConfig, link: &mut dyn Link) -> Result<Simulation> {
+    link.run_info(&RunInfo {
+        header: Header::new(link.run_id(), 0, 0.0),
+        scene: config.scene.clone(),
+        config: config.to_toml(),
+    })
+    .context("publishing the run info")?;
     let (initial, volumes) = if config.bodies.is_empty() {
         (Vec::new(), Vec::new())
     } else {
@@ -849,8 +855,23 @@ pub fn run_standalone(
     progress: &mut dyn FnMut(&Progress),
     stop: &AtomicBool,
 ) -> Result<RunOutcome> {
+    run_local(config, out_dir, progress, stop, |c| {
+        LocalLink::new(c, run, out_dir)
+    })
+}
+
+/// A run in this process through the local link that `link` makes for
+/// `config` in `out_dir` (a standalone run, or a replay with
+/// [`LocalLink::replaying`]).
+pub fn run_local(
+    config: SceneConfig,
+    out_dir: &Path,
+    progress: &mut dyn FnMut(&Progress),
+    stop: &AtomicBool,
+    link: impl FnOnce(&SceneConfig) -> Result<LocalLink>,
+) -> Result<RunOutcome> {
     std::fs::create_dir_all(out_dir)
         .with_context(|| format!("creating output directory {}", out_dir.display()))?;
-    let mut link = LocalLink::new(&config, run, out_dir)?;
+    let mut link = link(&config)?;
     run_scene(config, out_dir, &mut link, progress, stop)
 }

@@ -472,6 +472,12 @@ impl SceneConfig {
         Self::from_toml(&text, &display, overrides)
     }
 
+    /// The scene as TOML with every key; [`SceneConfig::from_toml`] reads it
+    /// back to an equal scene, floats bit for bit.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a scene serialises to TOML")
+    }
+
     /// Parses a scene from TOML text; `origin` names it in errors.
     pub fn from_toml(text: &str, origin: &str, overrides: &[String]) -> Result<Self, ConfigError> {
         // Parse the file as written first, so its errors carry its line numbers.
@@ -711,6 +717,24 @@ end = 1.0
         assert_eq!(c.solver.scheme, Scheme::Wcsph);
         assert!((c.fluid.viscosity() - 0.01).abs() < 1e-15);
         assert!(c.is_cavity());
+    }
+
+    #[test]
+    fn every_scene_round_trips_through_its_toml() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+        let mut scenes = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_some_and(|e| e == "toml") {
+                let c =
+                    SceneConfig::load(&path, &["time.end=0.123456789012345".to_string()]).unwrap();
+                let back = SceneConfig::from_toml(&c.to_toml(), "round trip", &[]).unwrap();
+                assert_eq!(back, c, "{}", path.display());
+                assert_eq!(back.to_toml(), c.to_toml(), "{}", path.display());
+                scenes += 1;
+            }
+        }
+        assert!(scenes >= 10, "{scenes} scenes in {}", dir.display());
     }
 
     #[test]

@@ -186,6 +186,20 @@ impl Diagnostics {
     }
 }
 
+/// Fluid node, once before step 0: which scene the run is, so that its log
+/// says what it recorded and can be run again (`tisph replay --fluid`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunInfo {
+    /// Step 0, time 0.
+    pub header: Header,
+    /// The scene's name.
+    pub scene: String,
+    /// The scene as the fluid node resolved it (file and `--set` overrides),
+    /// every key, as TOML.
+    pub config: String,
+}
+
 /// A message type of the protocol.
 pub trait Message: Serialize + DeserializeOwned {
     /// The envelope's `kind` for this type.
@@ -267,6 +281,13 @@ impl Message for ParticleFrame {
             ));
         }
         Ok(())
+    }
+}
+
+impl Message for RunInfo {
+    const KIND: &'static str = "run_info";
+    fn header(&self) -> &Header {
+        &self.header
     }
 }
 
@@ -529,6 +550,11 @@ pub mod keys {
         format!("{PREFIX}/{run}/step/bodies/*")
     }
 
+    /// `tisph/<run>/run_info`: [`super::RunInfo`].
+    pub fn run_info(run: &RunId) -> String {
+        format!("{PREFIX}/{run}/run_info")
+    }
+
     /// `tisph/<run>/frame`: [`super::ParticleFrame`].
     pub fn frame(run: &RunId) -> String {
         format!("{PREFIX}/{run}/frame")
@@ -570,6 +596,7 @@ pub mod keys {
     pub enum Topic {
         StepRequest,
         BodyStates(NodeName),
+        RunInfo,
         Frame,
         Forces,
         Diagnostics,
@@ -581,6 +608,7 @@ pub mod keys {
             let rest = key.strip_prefix(&format!("{PREFIX}/{run}/"))?;
             Some(match rest {
                 "step/request" => Topic::StepRequest,
+                "run_info" => Topic::RunInfo,
                 "frame" => Topic::Frame,
                 "forces" => Topic::Forces,
                 "diagnostics" => Topic::Diagnostics,
@@ -593,6 +621,7 @@ pub mod keys {
             match self {
                 Topic::StepRequest => step_request(run),
                 Topic::BodyStates(node) => body_states(run, node),
+                Topic::RunInfo => run_info(run),
                 Topic::Frame => frame(run),
                 Topic::Forces => forces(run),
                 Topic::Diagnostics => diagnostics(run),
@@ -762,6 +791,12 @@ mod tests {
             next_time: 0.07 + 0.01,
             forces: vec![force.clone()],
         };
+        let info = RunInfo {
+            header: Header::new(&run(), 0, 0.0),
+            scene: "fish".into(),
+            config: "scene = \"fish\"\n".into(),
+        };
+        assert_eq!(decode::<RunInfo>(&encode(&info)).unwrap(), info);
         let back: StepRequest = decode(&encode(&request)).unwrap();
         assert_eq!(encode(&back), encode(&request));
         assert_eq!(back.forces[0].power.to_bits(), f64::NAN.to_bits());
@@ -972,6 +1007,7 @@ mod tests {
         assert_eq!(keys::all_body_states(&r), "tisph/r1/step/bodies/*");
         assert_eq!(keys::all_liveliness(&r), "tisph/r1/alive/*");
         assert_eq!(keys::frame(&r), "tisph/r1/frame");
+        assert_eq!(keys::run_info(&r), "tisph/r1/run_info");
         assert_eq!(keys::forces(&r), "tisph/r1/forces");
         assert_eq!(keys::diagnostics(&r), "tisph/r1/diagnostics");
         assert_eq!(keys::liveliness(&r, &fish), "tisph/r1/alive/fish-0");
@@ -979,6 +1015,7 @@ mod tests {
         for topic in [
             keys::Topic::StepRequest,
             keys::Topic::BodyStates(fish.clone()),
+            keys::Topic::RunInfo,
             keys::Topic::Frame,
             keys::Topic::Forces,
             keys::Topic::Diagnostics,

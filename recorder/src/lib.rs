@@ -3,7 +3,8 @@
 //! [`McapRecorder`] writes `run.mcap` from the protocol messages themselves (a
 //! standalone run) or from raw `(key, payload)` pairs off the bus (the
 //! `recorder` binary, through [`bus::BusSubscription`] with the `bus` feature);
-//! both write the same log. [`recover`] repairs a log whose writer was killed.
+//! both write the same log. [`recover`] repairs a log whose writer was killed;
+//! [`read_log`] reads one back, as far as it is readable.
 //!
 //! Channels, one per key expression, each with a JSON Schema:
 //!
@@ -11,6 +12,7 @@
 //! |---|---|---|
 //! | `tisph/<run>/step/request` | cbor (the bus payload) | `tisph.StepRequest` |
 //! | `tisph/<run>/step/bodies/<node>` | cbor (the bus payload) | `tisph.BodyStates` |
+//! | `tisph/<run>/run_info` | cbor (the bus payload) | `tisph.RunInfo` |
 //! | `tisph/<run>/frame` | json | `foxglove.PointCloud` |
 //! | `tisph/<run>/forces` | json | `tisph.Forces` |
 //! | `tisph/<run>/diagnostics` | json | `tisph.Diagnostics` |
@@ -24,10 +26,12 @@
 pub mod bus;
 #[cfg(feature = "bus")]
 pub mod node;
+pub mod read;
 mod recover;
 mod schemas;
 mod writer;
 
+pub use read::{LogMessage, RecordedLog, read_log};
 pub use recover::{Damage, RecoverError, RecoveryReport, recover};
 pub use writer::{
     ChannelCount, FILE_NAME, INVALID_TOPIC, McapRecorder, Received, Recorded, RecorderError,

@@ -1,14 +1,17 @@
-//! Repair of a log whose writer died before `finish()`.
+//! Reading a log record by record, as far as it is readable, and the repair
+//! of a log whose writer died before `finish()`.
 //!
 //! Such a file has every chunk written before the death but no summary, and
 //! the Python `mcap` reader's default `make_reader(f).iter_messages()` then
-//! yields no message at all. [`recover`] reads the records in file order,
-//! keeps every message up to the first damaged or cut record, and writes them
-//! (with their schemas, channels and the file's metadata) into a complete file.
+//! yields no message at all. [`walk`] reads the records in file order up to
+//! the first damaged or cut record; [`recover`] writes what it read (messages
+//! with their schemas and channels, the file's metadata and attachments) into
+//! a complete file, and [`crate::read_log`] keeps it in memory.
 
 use crate::writer::write_options;
 use mcap::read::{ChannelAccumulator, ChunkReader, parse_record};
-use mcap::records::Record;
+use mcap::records::{MessageHeader, Metadata, Record};
+use mcap::{Attachment, Channel};
 use std::borrow::Cow;
 use std::fmt;
 use std::fs::File;
@@ -86,15 +89,7 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoveryReport, RecoverErr
             path: input.to_path_buf(),
         });
     }
-    let bytes = std::fs::read(input).map_err(|source| RecoverError::Read {
-        path: input.to_path_buf(),
-        source,
-    })?;
-    if !bytes.starts_with(mcap::MAGIC) {
-        return Err(RecoverError::NotMcap {
-            path: input.to_path_buf(),
-        });
-    }
+    let bytes = read_mcap(input)?;
     let file = File::create(output).map_err(|source| RecoverError::Create {
         path: output.to_path_buf(),
         source,
@@ -108,10 +103,9 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoveryReport, RecoverErr
         writer: write_options(mcap::WriteOptions::DEFAULT_CHUNK_SIZE)
             .create(BufWriter::new(file))
             .map_err(write_error)?,
-        channels: ChannelAccumulator::default(),
         messages: 0,
     };
-    let damage = copy_records(&bytes, &mut copier)?;
+    let damage = walk(&bytes, &mut copier)?;
     let messages = copier.messages;
     copier.writer.finish().map_err(write_error)?;
     Ok(RecoveryReport {
@@ -121,8 +115,46 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoveryReport, RecoverErr
     })
 }
 
-/// Walks the top-level records after the magic; returns where the damage begins, if anywhere.
-fn copy_records(bytes: &[u8], copier: &mut Copier) -> Result<Option<Damage>, RecoverError> {
+/// The bytes of the MCAP file at `path`; an error if it cannot be read or is not MCAP.
+pub(crate) fn read_mcap(path: &Path) -> Result<Vec<u8>, RecoverError> {
+    let bytes = std::fs::read(path).map_err(|source| RecoverError::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    if !bytes.starts_with(mcap::MAGIC) {
+        return Err(RecoverError::NotMcap {
+            path: path.to_path_buf(),
+        });
+    }
+    Ok(bytes)
+}
+
+/// What [`walk`] hands on, in file order.
+pub(crate) trait RecordSink {
+    /// A message on `channel` (its schema included).
+    fn message(
+        &mut self,
+        channel: &std::sync::Arc<Channel<'static>>,
+        header: &MessageHeader,
+        data: &[u8],
+    ) -> Result<(), RecoverError>;
+    /// A metadata record.
+    fn metadata(&mut self, metadata: &Metadata) -> Result<(), RecoverError>;
+    /// An attachment.
+    fn attachment(&mut self, attachment: &Attachment<'_>) -> Result<(), RecoverError>;
+}
+
+/// Walks the top-level records of `bytes` after the magic, handing every
+/// message, metadata and attachment to `sink`; returns where the damage
+/// begins, if anywhere.
+pub(crate) fn walk(
+    bytes: &[u8],
+    sink: &mut dyn RecordSink,
+) -> Result<Option<Damage>, RecoverError> {
+    let mut walker = Walker {
+        sink,
+        channels: ChannelAccumulator::default(),
+    };
     let mut offset = mcap::MAGIC.len();
     loop {
         let damage = |reason: String| {
@@ -153,7 +185,7 @@ fn copy_records(bytes: &[u8], copier: &mut Copier) -> Result<Option<Damage>, Rec
             ));
         }
         let body = &rest[RECORD_PREFIX..RECORD_PREFIX + length as usize];
-        match copier.take(opcode, body) {
+        match walker.take(opcode, body) {
             Ok(Step::Next) => offset += RECORD_PREFIX + length as usize,
             Ok(Step::DataEnd) => return Ok(None),
             Err(Failure::Damaged(reason)) => {
@@ -176,42 +208,34 @@ enum Failure {
     Output(RecoverError),
 }
 
-struct Copier {
-    output: PathBuf,
-    writer: mcap::Writer<BufWriter<File>>,
+struct Walker<'s> {
+    sink: &'s mut dyn RecordSink,
     channels: ChannelAccumulator<'static>,
-    messages: u64,
 }
 
-impl Copier {
+impl Walker<'_> {
     fn take(&mut self, opcode: u8, body: &[u8]) -> Result<Step, Failure> {
         let damaged = |e: mcap::McapError| Failure::Damaged(e.to_string());
         match parse_record(opcode, body).map_err(damaged)? {
             Record::Chunk { header, data } => {
                 // Messages before a damaged record inside the chunk are kept.
                 for record in ChunkReader::new(header, &data).map_err(damaged)? {
-                    self.copy(record.map_err(damaged)?)?;
+                    self.take_one(record.map_err(damaged)?)?;
                 }
                 Ok(Step::Next)
             }
             Record::DataEnd(_) | Record::Footer(_) => Ok(Step::DataEnd),
             record => {
-                self.copy(record)?;
+                self.take_one(record)?;
                 Ok(Step::Next)
             }
         }
     }
 
-    /// Copies a schema, channel, message, metadata or attachment record; skips indexes.
-    fn copy(&mut self, record: Record<'_>) -> Result<(), Failure> {
+    /// Hands on a message, metadata or attachment record, keeps schemas and
+    /// channels, skips indexes.
+    fn take_one(&mut self, record: Record<'_>) -> Result<(), Failure> {
         let damaged = |e: mcap::McapError| Failure::Damaged(e.to_string());
-        let path = &self.output;
-        let output = |source| {
-            Failure::Output(RecoverError::Write {
-                path: path.clone(),
-                source,
-            })
-        };
         match record {
             Record::Schema { header, data } => self
                 .channels
@@ -225,30 +249,71 @@ impl Copier {
                         header.sequence, header.channel_id
                     ))
                 })?;
-                self.writer
-                    .write(&mcap::Message {
-                        channel,
-                        sequence: header.sequence,
-                        log_time: header.log_time,
-                        publish_time: header.publish_time,
-                        data,
-                    })
-                    .map_err(output)?;
-                self.messages += 1;
-                Ok(())
+                self.sink
+                    .message(&channel, &header, &data)
+                    .map_err(Failure::Output)
             }
-            Record::Metadata(metadata) => self.writer.write_metadata(&metadata).map_err(output),
+            Record::Metadata(metadata) => self.sink.metadata(&metadata).map_err(Failure::Output),
             Record::Attachment { header, data, .. } => self
-                .writer
-                .attach(&mcap::Attachment {
+                .sink
+                .attachment(&Attachment {
                     log_time: header.log_time,
                     create_time: header.create_time,
                     name: header.name,
                     media_type: header.media_type,
                     data,
                 })
-                .map_err(output),
+                .map_err(Failure::Output),
             _ => Ok(()),
         }
+    }
+}
+
+/// The sink of [`recover`]: a complete file.
+struct Copier {
+    output: PathBuf,
+    writer: mcap::Writer<BufWriter<File>>,
+    messages: u64,
+}
+
+impl Copier {
+    fn write_error(&self, source: mcap::McapError) -> RecoverError {
+        RecoverError::Write {
+            path: self.output.clone(),
+            source,
+        }
+    }
+}
+
+impl RecordSink for Copier {
+    fn message(
+        &mut self,
+        channel: &std::sync::Arc<Channel<'static>>,
+        header: &MessageHeader,
+        data: &[u8],
+    ) -> Result<(), RecoverError> {
+        self.writer
+            .write(&mcap::Message {
+                channel: channel.clone(),
+                sequence: header.sequence,
+                log_time: header.log_time,
+                publish_time: header.publish_time,
+                data: Cow::Borrowed(data),
+            })
+            .map_err(|e| self.write_error(e))?;
+        self.messages += 1;
+        Ok(())
+    }
+
+    fn metadata(&mut self, metadata: &Metadata) -> Result<(), RecoverError> {
+        self.writer
+            .write_metadata(metadata)
+            .map_err(|e| self.write_error(e))
+    }
+
+    fn attachment(&mut self, attachment: &Attachment<'_>) -> Result<(), RecoverError> {
+        self.writer
+            .attach(attachment)
+            .map_err(|e| self.write_error(e))
     }
 }

@@ -19,6 +19,7 @@ use serde_json::{Value, json};
 pub(crate) enum ChannelKind {
     StepRequest,
     BodyStates,
+    RunInfo,
     Frame,
     Forces,
     Diagnostics,
@@ -29,7 +30,7 @@ pub(crate) enum ChannelKind {
 impl ChannelKind {
     pub(crate) fn message_encoding(self) -> &'static str {
         match self {
-            ChannelKind::StepRequest | ChannelKind::BodyStates => "cbor",
+            ChannelKind::StepRequest | ChannelKind::BodyStates | ChannelKind::RunInfo => "cbor",
             _ => "json",
         }
     }
@@ -38,6 +39,7 @@ impl ChannelKind {
         match self {
             ChannelKind::StepRequest => "tisph.StepRequest",
             ChannelKind::BodyStates => "tisph.BodyStates",
+            ChannelKind::RunInfo => "tisph.RunInfo",
             ChannelKind::Frame => "foxglove.PointCloud",
             ChannelKind::Forces => "tisph.Forces",
             ChannelKind::Diagnostics => "tisph.Diagnostics",
@@ -92,6 +94,16 @@ impl ChannelKind {
                             }),
                         ),
                     },
+                }),
+            ),
+            ChannelKind::RunInfo => cbor_envelope(
+                name,
+                wire::RunInfo::KIND,
+                "Fluid node, once before step 0: the scene the run is.",
+                json!({
+                    "header": header("step 0, time 0"),
+                    "scene": string("the scene's name"),
+                    "config": string("the scene as the fluid node resolved it (file and overrides), every key, as TOML"),
                 }),
             ),
             ChannelKind::Frame => point_cloud_schema(),
@@ -342,14 +354,88 @@ pub(crate) fn point_cloud_json(frame: &ParticleFrame) -> Vec<u8> {
     serde_json::to_vec(&message).expect("a JSON value serialises")
 }
 
+/// The particle frame of step `step` in run `run` back from its
+/// `foxglove.PointCloud` JSON: positions, velocities, pressures and kinds bit
+/// for bit, the time to the nanosecond of the timestamp.
+pub(crate) fn point_cloud_frame(
+    data: &[u8],
+    run: &wire::RunId,
+    step: u32,
+) -> Result<ParticleFrame, String> {
+    let message: Value =
+        serde_json::from_slice(data).map_err(|e| format!("not a JSON point cloud: {e}"))?;
+    let stride = message["point_stride"].as_u64();
+    if stride != Some(POINT_STRIDE as u64) {
+        return Err(format!(
+            "point_stride {stride:?}: a tisph frame has {POINT_STRIDE} bytes per point"
+        ));
+    }
+    let fields: Vec<(String, u64, u64)> = message["fields"]
+        .as_array()
+        .ok_or("no fields")?
+        .iter()
+        .map(|f| {
+            (
+                f["name"].as_str().unwrap_or_default().to_string(),
+                f["offset"].as_u64().unwrap_or(u64::MAX),
+                f["type"].as_u64().unwrap_or(0),
+            )
+        })
+        .collect();
+    let expected: Vec<(String, u64, u64)> = POINT_FIELDS
+        .iter()
+        .map(|(n, o, t)| (n.to_string(), u64::from(*o), u64::from(*t)))
+        .collect();
+    if fields != expected {
+        return Err(format!(
+            "fields {fields:?} are not the fields of a tisph frame"
+        ));
+    }
+    let points = base64::engine::general_purpose::STANDARD
+        .decode(message["data"].as_str().ok_or("no data")?)
+        .map_err(|e| format!("data: {e}"))?;
+    if points.len() % POINT_STRIDE != 0 {
+        return Err(format!(
+            "data has {} bytes, not a whole number of {POINT_STRIDE}-byte points",
+            points.len()
+        ));
+    }
+    let (sec, nsec) = (
+        message["timestamp"]["sec"]
+            .as_u64()
+            .ok_or("no timestamp.sec")?,
+        message["timestamp"]["nsec"]
+            .as_u64()
+            .ok_or("no timestamp.nsec")?,
+    );
+    let n = points.len() / POINT_STRIDE;
+    let mut frame = ParticleFrame {
+        header: wire::Header::new(run, u64::from(step), sec as f64 + nsec as f64 * 1e-9),
+        positions: Vec::with_capacity(n),
+        velocities: Vec::with_capacity(n),
+        pressure: Vec::with_capacity(n),
+        kind: Vec::with_capacity(n),
+    };
+    for point in points.chunks_exact(POINT_STRIDE) {
+        let at =
+            |k: usize| f64::from_le_bytes(point[8 * k..8 * k + 8].try_into().expect("8 bytes"));
+        frame.positions.push([at(0), at(1)]);
+        frame.velocities.push([at(2), at(3)]);
+        frame.pressure.push(at(5));
+        frame.kind.push(point[48]);
+    }
+    Ok(frame)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use protocol::wire::{Header, KIND_BODY, KIND_FLUID, RunId};
 
-    const ALL: [ChannelKind; 7] = [
+    const ALL: [ChannelKind; 8] = [
         ChannelKind::StepRequest,
         ChannelKind::BodyStates,
+        ChannelKind::RunInfo,
         ChannelKind::Frame,
         ChannelKind::Forces,
         ChannelKind::Diagnostics,
@@ -458,6 +544,36 @@ mod tests {
         let fields = message["fields"].as_array().unwrap();
         let last = fields.last().unwrap();
         assert_eq!(last["offset"].as_u64().unwrap() + 1, POINT_STRIDE as u64);
+    }
+
+    #[test]
+    fn point_cloud_reads_back_bit_exactly() {
+        let run = RunId::new("r").unwrap();
+        let frame = ParticleFrame {
+            header: Header::new(&run, 12, 1.25),
+            positions: vec![[0.5, -0.0], [f64::MIN_POSITIVE / 4.0, 1.0]],
+            velocities: vec![[3.0, 4.0], [f64::INFINITY, 0.0]],
+            pressure: vec![101.5, f64::NAN],
+            kind: vec![KIND_FLUID, KIND_BODY],
+        };
+        let back = point_cloud_frame(&point_cloud_json(&frame), &run, 12).unwrap();
+        assert_eq!(back.header, frame.header);
+        let bits = |f: &ParticleFrame| {
+            let mut v: Vec<u64> = Vec::new();
+            for i in 0..f.positions.len() {
+                v.extend(f.positions[i].map(f64::to_bits));
+                v.extend(f.velocities[i].map(f64::to_bits));
+                v.push(f.pressure[i].to_bits());
+                v.push(u64::from(f.kind[i]));
+            }
+            v
+        };
+        assert_eq!(bits(&back), bits(&frame));
+        let mut damaged: Value = serde_json::from_slice(&point_cloud_json(&frame)).unwrap();
+        damaged["point_stride"] = json!(48);
+        let error =
+            point_cloud_frame(&serde_json::to_vec(&damaged).unwrap(), &run, 12).unwrap_err();
+        assert!(error.contains("point_stride"), "{error}");
     }
 
     #[test]

@@ -5,7 +5,7 @@ use base64::Engine;
 use mcap::records::{MessageHeader, Metadata};
 use protocol::wire::{
     self, BodyStates, DecodeError, Diagnostics, Forces, Header, Message, NodeName,
-    PROTOCOL_VERSION, ParticleFrame, RunId, StepRequest, keys,
+    PROTOCOL_VERSION, ParticleFrame, RunId, RunInfo, StepRequest, keys,
 };
 use std::collections::{BTreeMap, HashMap};
 use std::fmt;
@@ -129,6 +129,7 @@ pub enum RecorderError {
 pub enum Received {
     StepRequest(StepRequest),
     BodyStates(NodeName, BodyStates),
+    RunInfo(RunInfo),
     Frame(ParticleFrame),
     Forces(Forces),
     Diagnostics(Diagnostics),
@@ -140,6 +141,7 @@ impl Received {
         match self {
             Received::StepRequest(m) => m.header(),
             Received::BodyStates(_, m) => m.header(),
+            Received::RunInfo(m) => m.header(),
             Received::Frame(m) => m.header(),
             Received::Forces(m) => m.header(),
             Received::Diagnostics(m) => m.header(),
@@ -193,7 +195,7 @@ impl McapRecorder {
             .map_err(mcap_error)?;
         writer
             .write_metadata(&Metadata {
-                name: "tisph".to_string(),
+                name: crate::read::METADATA_NAME.to_string(),
                 metadata: BTreeMap::from([
                     ("run_id".to_string(), run.to_string()),
                     ("protocol_version".to_string(), PROTOCOL_VERSION.to_string()),
@@ -254,6 +256,14 @@ impl McapRecorder {
             log_time,
         )?;
         Ok(payload.len())
+    }
+
+    /// Records the run info as its CBOR bus payload.
+    pub fn record_run_info(&mut self, m: &RunInfo, log_time: u64) -> Result<(), RecorderError> {
+        self.check_run(m.header())?;
+        let topic = keys::run_info(&self.run);
+        let payload = wire::encode(m);
+        self.write(ChannelKind::RunInfo, &topic, m.header(), &payload, log_time)
     }
 
     /// Records a particle frame as a `foxglove.PointCloud`.
@@ -331,6 +341,9 @@ impl McapRecorder {
                     Received::BodyStates(_, m) => {
                         self.write(ChannelKind::BodyStates, key, m.header(), payload, log_time)?
                     }
+                    Received::RunInfo(m) => {
+                        self.write(ChannelKind::RunInfo, key, m.header(), payload, log_time)?
+                    }
                     Received::Frame(m) => self.record_frame(m, log_time)?,
                     Received::Forces(m) => self.record_forces(m, log_time)?,
                     Received::Diagnostics(m) => self.record_diagnostics(m, log_time)?,
@@ -363,6 +376,7 @@ impl McapRecorder {
             keys::Topic::BodyStates(node) => {
                 Received::BodyStates(node, wire::decode(payload).map_err(text)?)
             }
+            keys::Topic::RunInfo => Received::RunInfo(wire::decode(payload).map_err(text)?),
             keys::Topic::Frame => Received::Frame(wire::decode(payload).map_err(text)?),
             keys::Topic::Forces => Received::Forces(wire::decode(payload).map_err(text)?),
             keys::Topic::Diagnostics => Received::Diagnostics(wire::decode(payload).map_err(text)?),
