@@ -238,6 +238,7 @@ impl PoissonProjection for FemPressure {
             factorizations: self.solver.factorizations() as u64,
             solves: self.solves,
             unknowns: self.nodes.len(),
+            factor_nonzeros: self.solver.factor_nonzeros(),
             mls_quadratic: self.counts.quadratic as u64,
             mls_linear: self.counts.linear as u64,
             mls_shepard: self.counts.shepard as u64,
