@@ -319,7 +319,9 @@ impl BusLink {
             Topic::Forces => &self.forces,
             Topic::Diagnostics => &self.diagnostics,
             Topic::Frame => &self.frame,
-            Topic::BodyStates(_) => unreachable!("the fluid node never publishes body states"),
+            Topic::BodyStates(_) | Topic::Control(_) => {
+                unreachable!("the fluid node never publishes body states or commands")
+            }
         };
         p.put(payload).wait().map_err(|e| {
             LinkError::Transport(format!("cannot publish on {}: {e}", p.key_expr()))

@@ -555,6 +555,38 @@ pub fn validate_bodies(bodies: &[BodyConfig], key: &str) -> Result<(), String> {
     Ok(())
 }
 
+/// A run-time change of an undulating body's gait (the body node applies it
+/// on a [`crate::wire::BodyCommand`]): the amplitude envelope A(x) and the
+/// frequency 1/T of the scene, each times a scale, reached smoothly over
+/// `transition` seconds from the values in force when it is applied. The phase
+/// θ = 2π x/λ − Φ(t) + φ is integrated (dΦ/dt = 2π f(t)), so a change of
+/// frequency never moves the body at once.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UndulationChange {
+    /// New amplitude over the scene's envelope A(x) (1 = as configured, 0 = straight).
+    pub amplitude_scale: f64,
+    /// New frequency over the scene's 1/T (1 = as configured, 0 = the wave stops).
+    pub frequency_scale: f64,
+    /// Seconds over which both move from their current values to the new ones.
+    pub transition: f64,
+}
+
+impl UndulationChange {
+    /// Checks the ranges: scales finite and ≥ 0, transition finite and > 0
+    /// (a sudden change of amplitude would move the body at once).
+    pub fn validate(&self) -> Result<(), String> {
+        for (field, value) in [
+            ("amplitude_scale", self.amplitude_scale),
+            ("frequency_scale", self.frequency_scale),
+        ] {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(format!("{field}: must be a finite number ≥ 0, got {value}"));
+            }
+        }
+        positive("", "transition", self.transition)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

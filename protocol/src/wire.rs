@@ -17,6 +17,7 @@
 //! A decoder rejects a payload of the wrong kind, another protocol version or
 //! a malformed body with a [`DecodeError`] that says which; it never panics.
 
+use crate::bodies::UndulationChange;
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -179,6 +180,39 @@ pub struct Diagnostics {
     pub status: String,
 }
 
+/// Controller → a body node: change the gait of one of its undulating bodies.
+///
+/// The body node applies it from the time of the last state it has sent (the
+/// states already sent stay as they were) and says so on stderr; a command that
+/// is malformed, of another run, for a body the node does not move or that does
+/// not undulate, or older than the last one applied to that body is counted and
+/// not used. Each command is a setpoint: sending the same one again is harmless.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BodyCommand {
+    /// The controller's step n: that of the [`Forces`] it reacted to, and their time.
+    pub header: Header,
+    /// Body name, as in the scene.
+    pub body: String,
+    /// New amplitude over the scene's envelope A(x), ≥ 0.
+    pub amplitude_scale: f64,
+    /// New frequency over the scene's 1/T, ≥ 0.
+    pub frequency_scale: f64,
+    /// Seconds (> 0) over which the body moves smoothly to the new amplitude and frequency.
+    pub transition: f64,
+}
+
+impl BodyCommand {
+    /// The change of gait this command asks for.
+    pub fn change(&self) -> UndulationChange {
+        UndulationChange {
+            amplitude_scale: self.amplitude_scale,
+            frequency_scale: self.frequency_scale,
+            transition: self.transition,
+        }
+    }
+}
+
 impl Diagnostics {
     /// True once the run is over, finished or failed: no more messages follow.
     pub fn ends_run(&self) -> bool {
@@ -281,6 +315,18 @@ impl Message for Diagnostics {
     const KIND: &'static str = "diagnostics";
     fn header(&self) -> &Header {
         &self.header
+    }
+}
+
+impl Message for BodyCommand {
+    const KIND: &'static str = "body_command";
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn check(&self) -> Result<(), String> {
+        self.change()
+            .validate()
+            .map_err(|e| format!("body `{}`: {e}", self.body))
     }
 }
 
@@ -544,6 +590,11 @@ pub mod keys {
         format!("{PREFIX}/{run}/diagnostics")
     }
 
+    /// `tisph/<run>/control/<node>`: [`super::BodyCommand`]s to body node `node`.
+    pub fn control(run: &RunId, node: &NodeName) -> String {
+        format!("{PREFIX}/{run}/control/{node}")
+    }
+
     /// `tisph/<run>/alive/<node>`: the liveliness token of a node.
     pub fn liveliness(run: &RunId, node: &NodeName) -> String {
         format!("{PREFIX}/{run}/alive/{node}")
@@ -573,6 +624,7 @@ pub mod keys {
         Frame,
         Forces,
         Diagnostics,
+        Control(NodeName),
     }
 
     impl Topic {
@@ -584,7 +636,12 @@ pub mod keys {
                 "frame" => Topic::Frame,
                 "forces" => Topic::Forces,
                 "diagnostics" => Topic::Diagnostics,
-                _ => Topic::BodyStates(KeyName::new(rest.strip_prefix("step/bodies/")?).ok()?),
+                _ => match rest.strip_prefix("control/") {
+                    Some(node) => Topic::Control(KeyName::new(node).ok()?),
+                    None => {
+                        Topic::BodyStates(KeyName::new(rest.strip_prefix("step/bodies/")?).ok()?)
+                    }
+                },
             })
         }
 
@@ -596,6 +653,7 @@ pub mod keys {
                 Topic::Frame => frame(run),
                 Topic::Forces => forces(run),
                 Topic::Diagnostics => diagnostics(run),
+                Topic::Control(node) => control(run, node),
             }
         }
     }
@@ -837,6 +895,94 @@ mod tests {
         }
     }
 
+    fn command() -> BodyCommand {
+        BodyCommand {
+            header: Header::new(&run(), 12, 0.25),
+            body: "fish".into(),
+            amplitude_scale: 0.8,
+            frequency_scale: 1.25,
+            transition: 0.5,
+        }
+    }
+
+    #[test]
+    fn a_body_command_round_trips_and_out_of_range_values_are_malformed() {
+        let c = command();
+        assert_eq!(decode::<BodyCommand>(&encode(&c)).unwrap(), c);
+        for (field, value, reason) in [
+            (
+                "amplitude_scale",
+                -0.1,
+                "amplitude_scale: must be a finite number ≥ 0, got -0.1",
+            ),
+            (
+                "amplitude_scale",
+                f64::NAN,
+                "amplitude_scale: must be a finite number ≥ 0, got NaN",
+            ),
+            (
+                "frequency_scale",
+                f64::INFINITY,
+                "frequency_scale: must be a finite number ≥ 0, got inf",
+            ),
+            (
+                "transition",
+                0.0,
+                "transition: must be a finite number > 0, got 0",
+            ),
+        ] {
+            let mut bad = command();
+            match field {
+                "amplitude_scale" => bad.amplitude_scale = value,
+                "frequency_scale" => bad.frequency_scale = value,
+                _ => bad.transition = value,
+            }
+            let e = decode::<BodyCommand>(&encode(&bad)).unwrap_err();
+            assert_eq!(
+                e,
+                DecodeError::Malformed {
+                    expected: "body_command",
+                    reason: format!("body `fish`: {reason}"),
+                }
+            );
+        }
+        // A command without its transition, as a hand-written controller might send it.
+        #[derive(Serialize)]
+        struct NoTransition {
+            header: Header,
+            body: String,
+            amplitude_scale: f64,
+            frequency_scale: f64,
+        }
+        let mut payload = Vec::new();
+        ciborium::into_writer(
+            &EnvelopeOut {
+                kind: "body_command",
+                message: &NoTransition {
+                    header: c.header.clone(),
+                    body: c.body.clone(),
+                    amplitude_scale: 1.0,
+                    frequency_scale: 1.0,
+                },
+            },
+            &mut payload,
+        )
+        .unwrap();
+        let e = decode::<BodyCommand>(&payload).unwrap_err().to_string();
+        assert!(e.contains("missing field `transition`"), "{e}");
+        assert_eq!(
+            decode::<BodyCommand>(&encode(&Forces {
+                header: c.header.clone(),
+                forces: vec![],
+            }))
+            .unwrap_err(),
+            DecodeError::WrongKind {
+                expected: "body_command",
+                found: "forces".into()
+            }
+        );
+    }
+
     #[test]
     fn a_missing_field_is_named() {
         #[derive(Serialize)]
@@ -975,6 +1121,7 @@ mod tests {
         assert_eq!(keys::forces(&r), "tisph/r1/forces");
         assert_eq!(keys::diagnostics(&r), "tisph/r1/diagnostics");
         assert_eq!(keys::liveliness(&r, &fish), "tisph/r1/alive/fish-0");
+        assert_eq!(keys::control(&r, &fish), "tisph/r1/control/fish-0");
         assert_eq!(keys::all(&r), "tisph/r1/**");
         for topic in [
             keys::Topic::StepRequest,
@@ -982,6 +1129,7 @@ mod tests {
             keys::Topic::Frame,
             keys::Topic::Forces,
             keys::Topic::Diagnostics,
+            keys::Topic::Control(fish.clone()),
         ] {
             assert_eq!(keys::Topic::parse(&r, &topic.key(&r)), Some(topic));
         }
@@ -989,6 +1137,7 @@ mod tests {
         assert_eq!(keys::Topic::parse(&other, &keys::frame(&r)), None);
         assert_eq!(keys::Topic::parse(&r, "tisph/r1/step/bodies/a/b"), None);
         assert_eq!(keys::Topic::parse(&r, "tisph/r1/unknown"), None);
+        assert_eq!(keys::Topic::parse(&r, "tisph/r1/control/a/b"), None);
         assert_eq!(
             keys::liveliness_node(&r, &keys::liveliness(&r, &fish)),
             Some(fish)

@@ -15,6 +15,7 @@
 //! | `tisph/<run>/forces` | json | `tisph.Forces` |
 //! | `tisph/<run>/diagnostics` | json | `tisph.Diagnostics` |
 //! | `tisph/<run>/alive/<node>` | json | `tisph.Liveliness` |
+//! | `tisph/<run>/control/<node>` | json | `tisph.BodyCommand` |
 //! | `invalid` | json | `tisph.InvalidMessage` |
 //!
 //! The MCAP sequence of a message is its step, the publish time its simulated

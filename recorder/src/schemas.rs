@@ -24,6 +24,7 @@ pub(crate) enum ChannelKind {
     Diagnostics,
     Liveliness,
     Invalid,
+    Command,
 }
 
 impl ChannelKind {
@@ -43,6 +44,7 @@ impl ChannelKind {
             ChannelKind::Diagnostics => "tisph.Diagnostics",
             ChannelKind::Liveliness => "tisph.Liveliness",
             ChannelKind::Invalid => "tisph.InvalidMessage",
+            ChannelKind::Command => "tisph.BodyCommand",
         }
     }
 
@@ -124,6 +126,21 @@ impl ChannelKind {
                     json!({
                         "node": string("node name"),
                         "alive": {"type": "boolean", "description": "true when the token appeared"},
+                    }),
+                ),
+            ),
+            ChannelKind::Command => titled(
+                name,
+                object(
+                    "A controller's command to a body node: change one body's gait, from the \
+                     time of the last state the node sent. As received; whether the node \
+                     applied it, it says on stderr.",
+                    json!({
+                        "header": header("the controller's step n and time: those of the forces it reacted to"),
+                        "body": string("body name, as in the scene"),
+                        "amplitude_scale": number("new amplitude over the scene's envelope A(x)"),
+                        "frequency_scale": number("new frequency over the scene's 1/T"),
+                        "transition": number("seconds over which the body moves to the new gait"),
                     }),
                 ),
             ),
@@ -347,7 +364,7 @@ mod tests {
     use super::*;
     use protocol::wire::{Header, KIND_BODY, KIND_FLUID, RunId};
 
-    const ALL: [ChannelKind; 7] = [
+    const ALL: [ChannelKind; 8] = [
         ChannelKind::StepRequest,
         ChannelKind::BodyStates,
         ChannelKind::Frame,
@@ -355,6 +372,7 @@ mod tests {
         ChannelKind::Diagnostics,
         ChannelKind::Liveliness,
         ChannelKind::Invalid,
+        ChannelKind::Command,
     ];
 
     /// What Foxglove's JSON Schema reader accepts (its `parseJsonSchema`): an

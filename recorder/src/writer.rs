@@ -4,7 +4,7 @@ use crate::schemas::{ChannelKind, point_cloud_json, time_ns};
 use base64::Engine;
 use mcap::records::{MessageHeader, Metadata};
 use protocol::wire::{
-    self, BodyStates, DecodeError, Diagnostics, Forces, Header, Message, NodeName,
+    self, BodyCommand, BodyStates, DecodeError, Diagnostics, Forces, Header, Message, NodeName,
     PROTOCOL_VERSION, ParticleFrame, RunId, StepRequest, keys,
 };
 use std::collections::{BTreeMap, HashMap};
@@ -132,6 +132,8 @@ pub enum Received {
     Frame(ParticleFrame),
     Forces(Forces),
     Diagnostics(Diagnostics),
+    /// A controller's command to body node `node`.
+    Command(NodeName, BodyCommand),
 }
 
 impl Received {
@@ -143,6 +145,7 @@ impl Received {
             Received::Frame(m) => m.header(),
             Received::Forces(m) => m.header(),
             Received::Diagnostics(m) => m.header(),
+            Received::Command(_, m) => m.header(),
         }
     }
 }
@@ -334,6 +337,9 @@ impl McapRecorder {
                     Received::Frame(m) => self.record_frame(m, log_time)?,
                     Received::Forces(m) => self.record_forces(m, log_time)?,
                     Received::Diagnostics(m) => self.record_diagnostics(m, log_time)?,
+                    Received::Command(_, m) => {
+                        self.write(ChannelKind::Command, key, m.header(), &to_json(m), log_time)?
+                    }
                 }
                 Ok(Recorded::Message(received))
             }
@@ -366,6 +372,9 @@ impl McapRecorder {
             keys::Topic::Frame => Received::Frame(wire::decode(payload).map_err(text)?),
             keys::Topic::Forces => Received::Forces(wire::decode(payload).map_err(text)?),
             keys::Topic::Diagnostics => Received::Diagnostics(wire::decode(payload).map_err(text)?),
+            keys::Topic::Control(node) => {
+                Received::Command(node, wire::decode(payload).map_err(text)?)
+            }
         };
         self.check_run(received.header())
             .map_err(|e| e.to_string())?;

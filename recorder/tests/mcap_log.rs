@@ -6,9 +6,9 @@ mod common;
 
 use common::{FRAME_EVERY, STEPS, Step, body_node, run, steps};
 use protocol::wire::{
-    self, BodyStates, Forces, Header, Message, ParticleFrame, RunId, StepRequest, keys,
+    self, BodyCommand, BodyStates, Forces, Header, Message, ParticleFrame, RunId, StepRequest, keys,
 };
-use recorder::{INVALID_TOPIC, McapRecorder, Recorded, RecorderOptions, recover};
+use recorder::{INVALID_TOPIC, McapRecorder, Received, Recorded, RecorderOptions, recover};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -324,6 +324,63 @@ fn rejected_payloads_are_recorded_as_received_with_the_reason() {
         log.iter().filter(|m| m.topic == keys::forces(&r)).count(),
         1
     );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_controllers_commands_are_recorded_on_their_own_channel() {
+    let dir = temp_dir("control");
+    let path = dir.join("run.mcap");
+    let r = run();
+    let command = BodyCommand {
+        header: Header::new(&r, 40, 0.4),
+        body: "fish".into(),
+        amplitude_scale: 0.75,
+        frequency_scale: 1.0,
+        transition: 0.5,
+    };
+    let mut negative = command.clone();
+    negative.frequency_scale = -1.0;
+    let key = keys::control(&r, &body_node());
+    let mut recorder = McapRecorder::create(&path, &r, &RecorderOptions::default()).unwrap();
+    let recorded = recorder
+        .record_raw(&key, &wire::encode(&command), log_time(1))
+        .unwrap();
+    assert_eq!(
+        recorded,
+        Recorded::Message(Received::Command(body_node(), command.clone()))
+    );
+    match recorder
+        .record_raw(&key, &wire::encode(&negative), log_time(2))
+        .unwrap()
+    {
+        Recorded::Invalid { error, .. } => {
+            assert!(
+                error.contains("frequency_scale: must be a finite number ≥ 0"),
+                "{error}"
+            )
+        }
+        other => panic!("accepted: {other:?}"),
+    }
+    recorder.finish().unwrap();
+    let log = read_log(&path);
+    let commands: Vec<&Logged> = log.iter().filter(|m| m.topic == key).collect();
+    assert_eq!(commands.len(), 1);
+    let m = commands[0];
+    assert_eq!(
+        (
+            m.schema.as_str(),
+            m.encoding.as_str(),
+            m.sequence,
+            m.publish_time
+        ),
+        ("tisph.BodyCommand", "json", 40, 400_000_000)
+    );
+    let json: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+    assert_eq!(json["body"], "fish");
+    assert_eq!(json["amplitude_scale"], 0.75);
+    assert_eq!(json["transition"], 0.5);
+    assert_eq!(log.iter().filter(|m| m.topic == INVALID_TOPIC).count(), 1);
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
