@@ -21,7 +21,7 @@ use crate::sampling::{
     slender_particles, slender_surface,
 };
 use crate::section::{Profile, UpperSide};
-use protocol::bodies::{BodyConfig, Motion, Shape};
+use protocol::bodies::{BodyConfig, Motion, Shape, UndulationChange};
 use protocol::wire::BodyStateMsg;
 use std::path::Path;
 
@@ -35,7 +35,7 @@ enum Geometry {
 }
 
 /// Prescribed motion.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 enum Kinematics {
     Fixed,
     Translating { velocity: [f64; 2] },
@@ -297,6 +297,31 @@ impl Body {
         match self.geometry {
             Geometry::Slender(profile) => profile.area(),
             Geometry::Disc { radius } => std::f64::consts::PI * radius * radius,
+        }
+    }
+
+    /// Changes the gait of an undulating body from time `start` on (see
+    /// [`Midline::change_gait`]): states at earlier times stay as they were.
+    /// An error, and no change, for a body that does not undulate or a change
+    /// out of range.
+    pub fn change_undulation(
+        &mut self,
+        start: f64,
+        change: &UndulationChange,
+    ) -> Result<(), BodyError> {
+        let error = |message: String| BodyError::Gait {
+            body: self.name.clone(),
+            message,
+        };
+        change.validate().map_err(error)?;
+        match &mut self.kinematics {
+            Kinematics::Undulating(midline) => {
+                midline.change_gait(start, change);
+                Ok(())
+            }
+            Kinematics::Fixed | Kinematics::Translating { .. } => Err(error(
+                "does not undulate, so its gait cannot change".to_string(),
+            )),
         }
     }
 

@@ -22,6 +22,10 @@ pub enum BodyError {
         field: &'static str,
         source: DataError,
     },
+    /// A change of gait the body cannot take (it does not undulate, or the
+    /// change is out of range).
+    #[error("body `{body}`: {message}")]
+    Gait { body: String, message: String },
 }
 
 /// A reference-data file (`naca4_thickness.csv`, `undulating_swimmer_kinematics.csv`)

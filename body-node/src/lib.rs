@@ -28,6 +28,7 @@
 //! ```
 
 mod body;
+mod control;
 mod data;
 mod error;
 mod midline;
@@ -38,6 +39,7 @@ mod sampling;
 mod section;
 
 pub use body::{Body, BodyState, SurfaceSamples};
+pub use control::{CommandCounts, CommandRejection, Controls};
 pub use data::{NACA_THICKNESS_FILE, SWIMMER_KINEMATICS_FILE};
 pub use error::{BodyError, DataError};
 pub use midline::{CARLING_SET, Midline, MidlinePoint};

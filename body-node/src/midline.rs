@@ -5,10 +5,16 @@
 //!
 //! x measured from the head (x = 0) to the tail (x = L). Velocities are the exact
 //! derivatives ∂y_c/∂t, never finite differences.
+//!
+//! A controller may change the gait at run time ([`Midline::change_gait`]):
+//! then y_c = r(t) s(t) A(x) sin θ with θ = 2π x/λ − Φ(t) + φ, the amplitude
+//! scale s(t) and the angular frequency ω(t) = dΦ/dt moving from their values
+//! at the change to the new ones along a smoothstep, and the phase Φ integrated
+//! exactly, so y_c and its derivatives stay continuous in time.
 
 use crate::data::{CsvTable, SWIMMER_KINEMATICS_FILE};
 use crate::error::DataError;
-use protocol::bodies::{Envelope, Undulation};
+use protocol::bodies::{Envelope, Undulation, UndulationChange};
 use std::f64::consts::{FRAC_PI_2, TAU};
 use std::path::Path;
 
@@ -72,8 +78,61 @@ impl AffineEnvelope {
     }
 }
 
-/// A travelling-wave midline y_c(x, t) with its exact derivatives.
+/// Smoothstep σ(u) = u² (3 − 2u) on [0, 1], its derivative and its integral
+/// from 0; σ = 1 for u ≥ 1, where the integral grows as 1/2 + (u − 1).
+fn smoothstep(u: f64) -> (f64, f64, f64) {
+    if u >= 1.0 {
+        (1.0, 0.0, u - 0.5)
+    } else {
+        (
+            u * u * (3.0 - 2.0 * u),
+            6.0 * u * (1.0 - u),
+            u * u * u * (1.0 - 0.5 * u),
+        )
+    }
+}
+
+/// Amplitude scale s, its rate ds/dt, angular frequency ω and phase Φ at one time.
 #[derive(Debug, Clone, Copy, PartialEq)]
+struct GaitState {
+    scale: f64,
+    scale_rate: f64,
+    angular_frequency: f64,
+    phase: f64,
+}
+
+/// One change of gait: from `from` at `start` to `to_scale`, `to_frequency`
+/// along a smoothstep over `duration`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct GaitChange {
+    start: f64,
+    duration: f64,
+    from: GaitState,
+    to_scale: f64,
+    to_frequency: f64,
+}
+
+impl GaitChange {
+    /// The gait at t ≥ start: s = s₀ + Δs σ(u), ω = ω₀ + Δω σ(u),
+    /// Φ = Φ₀ + ω₀ (t − start) + Δω τ ∫₀ᵘ σ, u = (t − start)/τ.
+    fn at(&self, t: f64) -> GaitState {
+        let tau = self.duration;
+        let (sigma, rate, integral) = smoothstep((t - self.start) / tau);
+        let scale_step = self.to_scale - self.from.scale;
+        let frequency_step = self.to_frequency - self.from.angular_frequency;
+        GaitState {
+            scale: self.from.scale + scale_step * sigma,
+            scale_rate: scale_step * rate / tau,
+            angular_frequency: self.from.angular_frequency + frequency_step * sigma,
+            phase: self.from.phase
+                + self.from.angular_frequency * (t - self.start)
+                + frequency_step * tau * integral,
+        }
+    }
+}
+
+/// A travelling-wave midline y_c(x, t) with its exact derivatives.
+#[derive(Debug, Clone, PartialEq)]
 pub struct Midline {
     envelope: AffineEnvelope,
     /// 2π/λ.
@@ -83,6 +142,8 @@ pub struct Midline {
     phase: f64,
     /// T_ramp = ramp_periods T; 0 = no ramp.
     ramp_duration: f64,
+    /// Changes of gait in time order; none: s = 1, Φ = 2π t/T.
+    changes: Vec<GaitChange>,
 }
 
 impl Midline {
@@ -99,7 +160,49 @@ impl Midline {
             angular_frequency: TAU / undulation.period,
             phase: undulation.phase,
             ramp_duration: undulation.ramp_periods * undulation.period,
+            changes: Vec::new(),
         })
+    }
+
+    /// From time `start` on, move the amplitude scale and the frequency to those
+    /// of `change` (relative to the configured A(x) and 1/T) over its
+    /// transition, starting from the gait in force at `start`; a change
+    /// scheduled at or after `start` is replaced. The midline before `start`
+    /// is unchanged.
+    pub fn change_gait(&mut self, start: f64, change: &UndulationChange) {
+        let keep = self.changes.partition_point(|c| c.start < start);
+        self.changes.truncate(keep);
+        let from = self.gait(start);
+        self.changes.push(GaitChange {
+            start,
+            duration: change.transition,
+            from,
+            to_scale: change.amplitude_scale,
+            to_frequency: change.frequency_scale * self.angular_frequency,
+        });
+    }
+
+    /// The gait at t: that of the last change begun by t, else the configured one.
+    fn gait(&self, t: f64) -> GaitState {
+        match self.changes[..self.changes.partition_point(|c| c.start <= t)].last() {
+            Some(change) => change.at(t),
+            None => GaitState {
+                scale: 1.0,
+                scale_rate: 0.0,
+                angular_frequency: self.angular_frequency,
+                phase: self.angular_frequency * t,
+            },
+        }
+    }
+
+    /// Amplitude scale s(t) over the configured envelope (1 until a change).
+    pub fn amplitude_scale(&self, t: f64) -> f64 {
+        self.gait(t).scale
+    }
+
+    /// Frequency f(t) = ω(t)/2π (1/T until a change).
+    pub fn frequency(&self, t: f64) -> f64 {
+        self.gait(t).angular_frequency / TAU
     }
 
     /// Envelope A(x).
@@ -129,22 +232,22 @@ impl Midline {
         }
     }
 
-    /// Phase θ = 2π (x/λ − t/T) + φ.
-    fn theta(&self, x: f64, t: f64) -> f64 {
-        self.wavenumber * x - self.angular_frequency * t + self.phase
-    }
-
-    /// y_c(x, t) = r(t) A(x) sin θ and its exact derivatives:
-    /// ∂y_c/∂t = r'(t) A(x) sin θ − r(t) A(x) (2π/T) cos θ,
-    /// ∂y_c/∂x = r(t) [A'(x) sin θ + A(x) (2π/λ) cos θ].
+    /// y_c(x, t) = r(t) s(t) A(x) sin θ, θ = 2π x/λ − Φ(t) + φ (Φ = 2π t/T
+    /// without a change of gait), and its exact derivatives:
+    /// ∂y_c/∂t = A(x) [(r' s + r s') sin θ − r s ω cos θ], ω = dΦ/dt,
+    /// ∂y_c/∂x = r s [A'(x) sin θ + A(x) (2π/λ) cos θ].
     pub fn undulation_midline(&self, x: f64, t: f64) -> MidlinePoint {
-        let (sin, cos) = self.theta(x, t).sin_cos();
+        let gait = self.gait(t);
+        let (sin, cos) = (self.wavenumber * x - gait.phase + self.phase).sin_cos();
         let (r, dr) = (self.ramp(t), self.ramp_rate(t));
+        let rs = r * gait.scale;
         let a = self.amplitude(x);
         MidlinePoint {
-            y: r * a * sin,
-            velocity: a * (dr * sin - r * self.angular_frequency * cos),
-            slope: r * (self.envelope.a1 * sin + a * self.wavenumber * cos),
+            y: rs * a * sin,
+            velocity: a
+                * ((dr * gait.scale + r * gait.scale_rate) * sin
+                    - rs * gait.angular_frequency * cos),
+            slope: rs * (self.envelope.a1 * sin + a * self.wavenumber * cos),
         }
     }
 }
@@ -265,6 +368,131 @@ mod tests {
         assert!(peak < 0.1 * (FRAC_PI_2 * 0.5).sin() + 1e-12, "peak {peak}");
         // The ramp is C¹: its rate vanishes where it joins 1.
         assert!(midline.ramp_rate(ramp_end * (1.0 - 1e-9)) < 1e-8);
+    }
+
+    fn change(amplitude_scale: f64, frequency_scale: f64, transition: f64) -> UndulationChange {
+        UndulationChange {
+            amplitude_scale,
+            frequency_scale,
+            transition,
+        }
+    }
+
+    /// The linear midline of `undulation` on a body of length 1.2, ramped over 1.5 periods.
+    fn ramped() -> Midline {
+        let u = undulation(Envelope::Linear { amplitude: 0.1 }, 1.5);
+        Midline::new(&u, 1.2, &test_data_dir()).unwrap()
+    }
+
+    #[test]
+    fn a_frequency_change_keeps_the_phase_continuous() {
+        let before = ramped();
+        let mut after = before.clone();
+        let (start, tau) = (2.37, 0.4);
+        after.change_gait(start, &change(1.0, 1.6, tau));
+        let (x, eps) = (1.2, 1e-9);
+        // Nothing before the change moves.
+        for t in [0.0, 1.0, start - 0.1, start] {
+            assert_eq!(
+                after.undulation_midline(x, t),
+                before.undulation_midline(x, t)
+            );
+        }
+        // Across the start and the end of the transition y and ∂y/∂t are continuous.
+        let velocity_scale = 0.1 * before.angular_frequency * 1.6;
+        for t in [start, start + tau] {
+            let (l, r) = (
+                after.undulation_midline(x, t - eps),
+                after.undulation_midline(x, t + eps),
+            );
+            assert!(
+                (l.y - r.y).abs() < 2.0 * eps * velocity_scale,
+                "y jumps at {t}"
+            );
+            assert!(
+                (l.velocity - r.velocity).abs() < 1e-6 * velocity_scale,
+                "velocity jumps at {t}"
+            );
+        }
+        // Setting θ = 2π x/λ − ω_new t instead would have moved the tail by
+        // (this is what the integrated phase avoids):
+        let naive = 0.1
+            * (before.wavenumber * x - 1.6 * before.angular_frequency * start + before.phase).sin();
+        let jump = (naive - before.undulation_midline(x, start).y).abs();
+        assert!(
+            jump > 0.02,
+            "the test needs a change where a naive phase jumps ({jump})"
+        );
+        // After the transition the wave runs at 1.6 / T: the tail's zero
+        // crossings come every T / 3.2.
+        assert!((after.frequency(start + tau) - 1.6 / 1.3).abs() < 1e-12);
+        let crossings: Vec<f64> = (0..40_000)
+            .map(|k| start + tau + k as f64 * 1e-4)
+            .collect::<Vec<_>>()
+            .windows(2)
+            .filter(|w| {
+                after.undulation_midline(x, w[0]).y.signum()
+                    != after.undulation_midline(x, w[1]).y.signum()
+            })
+            .map(|w| w[0])
+            .collect();
+        assert!(crossings.len() >= 8, "{crossings:?}");
+        for pair in crossings.windows(2) {
+            assert!((pair[1] - pair[0] - 1.3 / 3.2).abs() < 2e-4, "{pair:?}");
+        }
+    }
+
+    #[test]
+    fn the_velocity_stays_the_time_derivative_through_changes_of_gait() {
+        let mut midline = ramped();
+        // An amplitude change during the start-up ramp, a frequency change, and
+        // a change that begins before the last one has finished.
+        midline.change_gait(1.0, &change(1.5, 1.0, 0.8));
+        midline.change_gait(2.5, &change(1.5, 0.7, 0.5));
+        midline.change_gait(2.8, &change(0.4, 1.3, 0.6));
+        let kinks = [0.0, 1.0, 1.8, 1.95, 2.5, 2.8, 3.4];
+        let h = 1e-5;
+        let scale = 0.15 * midline.angular_frequency * 1.3 + 1.0;
+        let mut worst: f64 = 0.0;
+        for k in 0..=450 {
+            let t = 0.01 * k as f64 + 0.003;
+            if kinks.iter().any(|kink| (t - kink).abs() < 1e-3) {
+                continue;
+            }
+            for j in 0..=12 {
+                let x = 1.2 * j as f64 / 12.0;
+                let fd = (midline.undulation_midline(x, t + h).y
+                    - midline.undulation_midline(x, t - h).y)
+                    / (2.0 * h);
+                worst = worst.max((midline.undulation_midline(x, t).velocity - fd).abs() / scale);
+            }
+        }
+        println!("∂y_c/∂t vs central difference through changes of gait: {worst:.1e}");
+        assert!(worst < 1e-8, "relative error {worst:e}");
+        // Each change reaches its values; the last one replaced nothing after it.
+        assert!((midline.amplitude_scale(2.4) - 1.5).abs() < 1e-15);
+        assert!((midline.amplitude_scale(3.4) - 0.4).abs() < 1e-15);
+        assert!((midline.frequency(3.4) - 1.3 / 1.3).abs() < 1e-12);
+        // A change at an earlier time replaces the ones after it.
+        midline.change_gait(2.0, &change(1.0, 1.0, 0.1));
+        assert!((midline.amplitude_scale(3.0) - 1.0).abs() < 1e-15);
+        assert!((midline.frequency(3.0) - 1.0 / 1.3).abs() < 1e-15);
+    }
+
+    #[test]
+    fn an_amplitude_change_reaches_the_new_tail_excursion() {
+        let mut midline = ramped();
+        let start = 3.0;
+        midline.change_gait(start, &change(0.5, 1.0, 1.0));
+        let peak = |from: f64| {
+            (0..=13_000)
+                .map(|k| from + 1.3 * k as f64 / 13_000.0)
+                .map(|t| midline.undulation_midline(1.2, t).y.abs())
+                .fold(0.0, f64::max)
+        };
+        assert!((peak(1.9) - 0.1).abs() < 1e-7);
+        assert!((peak(start + 1.0) - 0.05).abs() < 1e-7);
+        assert_eq!(midline.amplitude_scale(start + 0.5), 0.75);
     }
 
     #[test]

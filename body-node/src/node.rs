@@ -9,19 +9,23 @@
 //! For each request of step n (in order from 0) it publishes `BodyStates` of
 //! step n at the request's `next_time` on `tisph/<run>/step/bodies/<NODE>`. A
 //! request that is malformed, repeated, late, early or of another run is
-//! reported on stderr, counted and not answered. It stops when the fluid
+//! reported on stderr, counted and not answered. A [`BodyCommand`] on
+//! `tisph/<run>/control/<NODE>` changes the gait of one of its undulating
+//! bodies from the time of the last state sent (see [`crate::Controls`]); each
+//! is reported on stderr, applied or rejected with its reason, and the counts
+//! are printed when the run ends. It stops when the fluid
 //! node's diagnostics end the run (exit 0), when the fluid node's liveliness
 //! token disappears (it died, or stopped and its lease expired) or no first
 //! request comes within `bus.startup_timeout` seconds (exit 1, naming the
 //! fluid node), and exits 2 on a bad scene or arguments.
 
-use crate::Body;
+use crate::{Body, Controls};
 use clap::Parser;
 use protocol::bus::{BusConfig, BusEvent, EventStream, Role, announce, await_nodes, open_session};
 use protocol::node::{BusArgs, SceneArgs, WaitArgs, parse_args};
 use protocol::wire::{
-    self, Arrival, BodyStates, Diagnostics, Header, NodeName, RunId, SequenceCheck, StepRequest,
-    keys,
+    self, Arrival, BodyCommand, BodyStates, Diagnostics, Header, NodeName, RunId, SequenceCheck,
+    StepRequest, keys,
 };
 use protocol::zenoh::Wait;
 use protocol::zenoh::qos::CongestionControl;
@@ -75,14 +79,14 @@ pub fn main(args: impl IntoIterator<Item = OsString>) -> ExitCode {
         }
         Ok((bus, run, node, bodies, args.wait.nodes()?))
     };
-    let (bus, run, node, bodies, wait_for) = match setup() {
+    let (bus, run, node, mut bodies, wait_for) = match setup() {
         Ok(s) => s,
         Err(e) => {
             eprintln!("body node: error: {e}");
             return ExitCode::from(2);
         }
     };
-    match serve(&bus, &run, &node, &bodies, &wait_for, args.progress) {
+    match serve(&bus, &run, &node, &mut bodies, &wait_for, args.progress) {
         Ok(status) => {
             eprintln!("body node {node}: the run ended ({status})");
             ExitCode::SUCCESS
@@ -99,17 +103,22 @@ fn serve(
     bus: &BusConfig,
     run: &RunId,
     node: &NodeName,
-    bodies: &[Body],
+    bodies: &mut [Body],
     wait_for: &[NodeName],
     progress: bool,
 ) -> Result<String, String> {
     let session = open_session(bus, Role::Member).map_err(|e| e.to_string())?;
     let request_key = keys::step_request(run);
     let diagnostics_key = keys::diagnostics(run);
+    let control_key = keys::control(run, node);
     let fluid = NodeName::new(keys::FLUID_NODE).expect("a valid node name");
     let stream = EventStream::subscribe(
         &session,
-        &[request_key.clone(), diagnostics_key.clone()],
+        &[
+            request_key.clone(),
+            diagnostics_key.clone(),
+            control_key.clone(),
+        ],
         Some(&keys::liveliness(run, &fluid)),
         1024,
     )
@@ -134,18 +143,30 @@ fn serve(
         bodies.len()
     );
 
-    let volumes: Vec<&[f64]> = bodies.iter().map(Body::particle_volumes).collect();
+    // Owned: a command changes the bodies, never their particles.
+    let volumes: Vec<Vec<f64>> = bodies
+        .iter()
+        .map(|b| b.particle_volumes().to_vec())
+        .collect();
     let mut check = SequenceCheck::new(run);
+    let mut controls = Controls::new(run);
+    // The time of the last state sent: a command applies from there on.
+    let mut last_time = 0.0;
     let mut malformed = 0u64;
     let mut expected = 0u64;
     let mut fluid_seen = false;
     let started = Instant::now();
     let startup = Duration::from_secs_f64(bus.startup_timeout);
-    let report = |check: &SequenceCheck, malformed: u64| {
+    let report = |check: &SequenceCheck, malformed: u64, controls: &Controls| {
         let c = check.counts();
         format!(
-            "{} requests answered; not used: {malformed} malformed, {} duplicate, {} late, {} out of order, {} of another run",
-            c.ok, c.duplicate, c.late, c.out_of_order, c.wrong_run
+            "{} requests answered; not used: {malformed} malformed, {} duplicate, {} late, {} out of order, {} of another run; {}",
+            c.ok,
+            c.duplicate,
+            c.late,
+            c.out_of_order,
+            c.wrong_run,
+            controls.counts()
         )
     };
     loop {
@@ -168,7 +189,7 @@ fn serve(
                 return Err(format!(
                     "no step request from the fluid node in {:.1} s (bus.startup_timeout); {}",
                     startup.as_secs_f64(),
-                    report(&check, malformed)
+                    report(&check, malformed, &controls)
                 ));
             }
             Err(RecvTimeoutError::Disconnected) => {
@@ -182,7 +203,7 @@ fn serve(
                 } else if fluid_seen {
                     return Err(format!(
                         "the fluid node died (its liveliness token disappeared) before step {expected}; {}",
-                        report(&check, malformed)
+                        report(&check, malformed, &controls)
                     ));
                 }
             }
@@ -191,8 +212,14 @@ fn serve(
                     && d.header.run_id == run.as_str()
                     && d.ends_run()
                 {
-                    eprintln!("body node {node}: {}", report(&check, malformed));
+                    eprintln!("body node {node}: {}", report(&check, malformed, &controls));
                     return Ok(d.status);
+                }
+            }
+            BusEvent::Sample { key, payload, .. } if key == control_key => {
+                match controls.apply(&payload, bodies, last_time) {
+                    Ok(c) => eprintln!("body node {node}: {}", applied(&c, last_time)),
+                    Err(e) => eprintln!("body node {node}: rejected a command on {key}: {e}"),
                 }
             }
             BusEvent::Sample { key, payload, .. } => {
@@ -230,8 +257,17 @@ fn serve(
                 if progress {
                     println!("progress body {} {t:?}", request.header.step);
                 }
+                last_time = t;
                 expected += 1;
             }
         }
     }
+}
+
+/// What an applied command does, in words.
+fn applied(c: &BodyCommand, start: f64) -> String {
+    format!(
+        "body `{}`: amplitude × {}, frequency × {} over {} s from t = {start} (command of step {}, t = {})",
+        c.body, c.amplitude_scale, c.frequency_scale, c.transition, c.header.step, c.header.time
+    )
 }
