@@ -2,8 +2,9 @@
 """A body node in Python: a cylinder that heaves, y(t) = y0 + A sin(2 pi t / T).
 
 It replaces tisph's body node for one cylinder of a scene, using only zenoh's
-Python API (`pip install eclipse-zenoh`) and `cbor2`, to show the wire protocol
-of the README at work. Run it beside a fluid node of the same run id, e.g.
+Python API (`pip install eclipse-zenoh`) and `cbor2` (through tisph_bus.py
+beside it), to show the wire protocol of the README at work. Run it beside a
+fluid node of the same run id, e.g.
 
     tisph node fluid configs/moving_cylinder_re1000.toml --run-id demo \
         --wait-for controller --set resolution.dx=0.2 --set time.end=1
@@ -19,14 +20,11 @@ a request (exit 1).
 
 import argparse
 import math
-import queue
 import sys
-import time
 
-import cbor2
 import zenoh
 
-PROTOCOL_VERSION = 1
+import tisph_bus
 
 
 def disc(radius, dx):
@@ -90,69 +88,29 @@ def main():
             "volumes": volumes,
         }
 
-    conf = zenoh.Config()
-    conf.insert_json5("mode", '"peer"')
-    conf.insert_json5("connect/endpoints", f'["{args.connect}"]')
-    conf.insert_json5("listen/endpoints", '["tcp/127.0.0.1:0"]')
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    base = f"tisph/{args.run_id}"
-    inbox = queue.Queue()
-    with zenoh.open(conf) as session:
-        put = lambda kind: lambda s: inbox.put((kind, str(s.key_expr), s.kind, s.payload.to_bytes()))
-        subscribers = [
-            session.declare_subscriber(f"{base}/step/request", put("request")),
-            session.declare_subscriber(f"{base}/diagnostics", put("diagnostics")),
-            session.liveliness().declare_subscriber(f"{base}/alive/fluid", put("alive"), history=True),
-        ]
-        publisher = session.declare_publisher(
-            f"{base}/step/bodies/{args.name}", congestion_control=zenoh.CongestionControl.BLOCK
+    with tisph_bus.Run(args.run_id, args.connect, {"request": ("step/request", "step_request")}) as run:
+        publisher = run.session.declare_publisher(
+            run.key(f"step/bodies/{args.name}"), congestion_control=zenoh.CongestionControl.BLOCK
         )
         # Declared last: once the fluid node sees it, our subscribers are in place.
-        token = session.liveliness().declare_token(f"{base}/alive/{args.name}")  # noqa: F841
+        run.announce(args.name)
         expected = 0
         while True:
             try:
-                kind, key, sample_kind, payload = inbox.get(timeout=args.timeout)
-            except queue.Empty:
-                print(f"controller: no message from the fluid node for {args.timeout} s", file=sys.stderr)
-                return 1
-            if kind == "alive":
-                if sample_kind == zenoh.SampleKind.DELETE:
-                    print("controller: the fluid node died", file=sys.stderr)
-                    return 1
-                continue
-            try:
-                envelope = cbor2.loads(payload)
-                message = envelope["message"]
-                header = message["header"]
-            except Exception as e:  # a malformed payload is reported, never used
-                print(f"controller: rejected a payload on {key}: {e}", file=sys.stderr)
-                continue
-            if header["version"] != PROTOCOL_VERSION or header["run_id"] != args.run_id:
-                print(f"controller: ignoring {envelope.get('kind')} of version {header['version']}, run {header['run_id']}", file=sys.stderr)
-                continue
-            if kind == "diagnostics":
-                if message["status"] != "running":
-                    print(f"controller: the run ended at step {header['step']}: {message['status']}")
-                    return 0
-                continue
-            if envelope["kind"] != "step_request" or header["step"] != expected:
+                _, message = run.receive(args.timeout)
+            except tisph_bus.End as end:
+                print(f"controller: {end}", file=sys.stdout if end.code == 0 else sys.stderr)
+                return end.code
+            header = message["header"]
+            if header["step"] != expected:
                 print(f"controller: not answering step {header['step']} (expected {expected})", file=sys.stderr)
                 continue
             t = message["next_time"]
-            reply = {
-                "kind": "body_states",
-                "message": {
-                    "header": {"version": PROTOCOL_VERSION, "run_id": args.run_id, "step": header["step"], "time": t},
-                    "bodies": [states(t)],
-                },
-            }
-            publisher.put(cbor2.dumps(reply))
+            publisher.put(run.envelope("body_states", header["step"], t, bodies=[states(t)]))
             for f in message["forces"]:
                 if f["body"] == args.body and header["step"] % 10 == 0:
                     print(f"controller: step {header['step']} t = {header['time']:.4f}: fx = {f['fx']:.4e}, fy = {f['fy']:.4e}")
             expected += 1
-
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -55,6 +55,58 @@ fn node(kind: &str, args: &[&str]) -> Child {
         .unwrap()
 }
 
+/// The recorder, the body node and the fluid node (`--progress`) of fish_single
+/// in run `run` on `bus`, writing to `out`, each with the `--set`s of `sets`; the
+/// body node waits for the recorder and `body_waits_for`, the fluid node for both.
+fn fish_nodes(
+    run: &str,
+    out: &str,
+    bus: &str,
+    body_waits_for: &[&str],
+    sets: &[&str],
+) -> (Child, Child, Child) {
+    let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/fish_single.toml");
+    let recorder = node(
+        "recorder",
+        &["--run-id", run, "--out", out, "--bus-config", bus],
+    );
+    let mut body_args = vec![
+        scene,
+        "--run-id",
+        run,
+        "--bus-config",
+        bus,
+        "--wait-for",
+        "recorder",
+    ];
+    for n in body_waits_for {
+        body_args.extend(["--wait-for", n]);
+    }
+    let body = node("body", &[&body_args[..], sets].concat());
+    let fluid = node(
+        "fluid",
+        &[
+            &[
+                scene,
+                "--run-id",
+                run,
+                "--bus-config",
+                bus,
+                "--out",
+                out,
+                "--progress",
+                "--wait-for",
+                "recorder",
+                "--wait-for",
+                "bodies",
+            ][..],
+            sets,
+        ]
+        .concat(),
+    );
+    (recorder, body, fluid)
+}
+
 /// Reads the fluid node's progress lines until it reports `steps` steps.
 fn wait_for_steps(stdout: ChildStdout, steps: u64) -> std::thread::JoinHandle<()> {
     let (sender, receiver) = std::sync::mpsc::channel();
@@ -194,39 +246,8 @@ fn killing_the_body_node_stops_the_run_and_keeps_the_log() {
     let (bus, _) = bus_file(&dir);
     let bus = bus.to_str().unwrap();
     let out = dir.to_str().unwrap();
-    let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/fish_single.toml");
     let long = ["--set", "resolution.dx=0.05", "--set", "output.png=false"];
-    let mut recorder = node(
-        "recorder",
-        &["--run-id", "kill", "--out", out, "--bus-config", bus],
-    );
-    let mut body = node(
-        "body",
-        &[
-            &[scene, "--run-id", "kill", "--bus-config", bus][..],
-            &["--wait-for", "recorder"],
-            &long,
-        ]
-        .concat(),
-    );
-    let mut fluid = node(
-        "fluid",
-        &[
-            &[
-                scene,
-                "--run-id",
-                "kill",
-                "--bus-config",
-                bus,
-                "--out",
-                out,
-                "--progress",
-            ][..],
-            &["--wait-for", "recorder", "--wait-for", "bodies"],
-            &long,
-        ]
-        .concat(),
-    );
+    let (mut recorder, mut body, mut fluid) = fish_nodes("kill", out, bus, &[], &long);
     let reader = wait_for_steps(fluid.stdout.take().unwrap(), 20);
     body.kill().unwrap();
     let killed = Instant::now();
@@ -307,16 +328,7 @@ fn a_malformed_body_message_is_rejected_and_counted() {
         .concat(),
     );
     let reader = wait_for_steps(fluid.stdout.take().unwrap(), 5);
-    let mut config = protocol::zenoh::Config::default();
-    for (key, value) in [
-        ("mode", "\"peer\"".to_string()),
-        ("connect/endpoints", format!("[\"{endpoint}\"]")),
-        ("listen/endpoints", "[]".to_string()),
-        ("scouting/multicast/enabled", "false".to_string()),
-    ] {
-        config.insert_json5(key, &value).unwrap();
-    }
-    let session = protocol::zenoh::open(config).wait().unwrap();
+    let session = test_session(&endpoint);
     let key = "tisph/bad/step/bodies/intruder";
     let publisher = session.declare_publisher(key).wait().unwrap();
     for payload in [
@@ -344,18 +356,42 @@ fn a_malformed_body_message_is_rejected_and_counted() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-#[test]
-fn a_python_controller_drives_the_fluid_node() {
+/// `$PYTHON` (default `python3`) if it imports zenoh and cbor2; None, with the
+/// reason printed, if not.
+fn python_with_zenoh() -> Option<String> {
     let python = std::env::var("PYTHON").unwrap_or_else(|_| "python3".to_string());
     let probe = Command::new(&python)
         .args(["-c", "import zenoh, cbor2"])
         .output();
-    if !probe.is_ok_and(|o| o.status.success()) {
+    if probe.is_ok_and(|o| o.status.success()) {
+        Some(python)
+    } else {
         eprintln!(
             "skipped: {python} cannot import zenoh and cbor2 (pip install -r requirements-ci.txt)"
         );
-        return;
+        None
     }
+}
+
+/// A zenoh session of the test's own, connected to `endpoint`.
+fn test_session(endpoint: &str) -> protocol::zenoh::Session {
+    let mut config = protocol::zenoh::Config::default();
+    for (key, value) in [
+        ("mode", "\"peer\"".to_string()),
+        ("connect/endpoints", format!("[\"{endpoint}\"]")),
+        ("listen/endpoints", "[]".to_string()),
+        ("scouting/multicast/enabled", "false".to_string()),
+    ] {
+        config.insert_json5(key, &value).unwrap();
+    }
+    protocol::zenoh::open(config).wait().unwrap()
+}
+
+#[test]
+fn a_python_controller_drives_the_fluid_node() {
+    let Some(python) = python_with_zenoh() else {
+        return;
+    };
     let dir = temp_dir("python");
     let (bus_path, endpoint) = bus_file(&dir);
     let out = dir.to_str().unwrap();
@@ -422,5 +458,137 @@ fn a_python_controller_drives_the_fluid_node() {
     assert_eq!(forces.lines().count() as u64, steps + 1);
     let stdout = String::from_utf8_lossy(&controller.stdout);
     assert!(stdout.contains("the run ended"), "{stdout}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_python_controller_changes_the_fishs_amplitude_and_the_log_shows_it() {
+    let Some(python) = python_with_zenoh() else {
+        return;
+    };
+    let dir = temp_dir("control");
+    let (bus_path, endpoint) = bus_file(&dir);
+    let bus = bus_path.to_str().unwrap();
+    let out = dir.to_str().unwrap();
+    let run = [
+        "--set",
+        "resolution.dx=0.05",
+        "--set",
+        "time.end=0.45",
+        "--set",
+        "output.png=false",
+    ];
+    // The body node starts once the controller listens, so it sees every force.
+    let (mut recorder, mut body, mut fluid) = fish_nodes("ctl", out, bus, &["controller"], &run);
+    // A thrust far above what the ramping fish gives: the amplitude goes up,
+    // updated every 0.1 s, each command taking effect over 0.05 s; the
+    // controller stops by itself after 250 steps (t ≈ 0.35).
+    let controller = Command::new(&python)
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/examples/thrust_controller.py"
+        ))
+        .args(["--run-id", "ctl", "--connect", &endpoint, "--target", "1.0"])
+        .args([
+            "--period", "0.1", "--start", "0.1", "--ki", "0.2", "--kp", "0",
+        ])
+        .args(["--steps", "250", "--timeout", "60"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let reader = wait_for_steps(fluid.stdout.take().unwrap(), 5);
+    // Two bad commands: not CBOR, and a body the node does not move; sent
+    // once the test's session sees the tokens (declared after the
+    // subscriptions) of the body node and the recorder.
+    let session = test_session(&endpoint);
+    let ctl = protocol::wire::RunId::new("ctl").unwrap();
+    let nodes = ["bodies", "recorder"].map(|n| protocol::wire::NodeName::new(n).unwrap());
+    protocol::bus::await_nodes(&session, &ctl, &nodes, Duration::from_secs(20)).unwrap();
+    let publisher = session
+        .declare_publisher("tisph/ctl/control/bodies")
+        .wait()
+        .unwrap();
+    let shark = protocol::wire::BodyCommand {
+        header: protocol::wire::Header::new(&ctl, 5, 0.0),
+        body: "shark".into(),
+        amplitude_scale: 2.0,
+        frequency_scale: 1.0,
+        transition: 0.1,
+    };
+    for payload in [b"not cbor".to_vec(), protocol::wire::encode(&shark)] {
+        publisher.put(payload).wait().unwrap();
+    }
+    let controller = controller.wait_with_output().unwrap();
+    let said = String::from_utf8_lossy(&controller.stdout).to_string();
+    assert!(
+        controller.status.success(),
+        "controller: {said}\n{}",
+        String::from_utf8_lossy(&controller.stderr)
+    );
+    assert!(said.contains("stopped after 250 force messages"), "{said}");
+    let status = wait_within(&mut fluid, Duration::from_secs(120), "the fluid node");
+    assert!(status.success(), "{}", stderr_of(&mut fluid));
+    reader.join().unwrap();
+    assert!(wait_within(&mut body, Duration::from_secs(30), "the body node").success());
+    assert!(wait_within(&mut recorder, Duration::from_secs(30), "the recorder").success());
+    let body_said = stderr_of(&mut body);
+
+    // Recorded: the controller's three commands and the unknown body's, as JSON.
+    let log = read_log(&dir.join("run.mcap"));
+    let commands: Vec<serde_json::Value> = log
+        .iter()
+        .filter(|(topic, _)| topic == "tisph/ctl/control/bodies")
+        .map(|(_, data)| serde_json::from_slice(data).unwrap())
+        .collect();
+    let fish: Vec<&serde_json::Value> = commands.iter().filter(|c| c["body"] == "fish").collect();
+    assert_eq!((commands.len(), fish.len()), (4, 3), "{commands:?}");
+    let last_scale = fish[2]["amplitude_scale"].as_f64().unwrap();
+    assert!(last_scale > 1.1, "the amplitude went up: {fish:?}");
+    // Applied, and the bad ones counted by reason.
+    assert_eq!(
+        body_said.matches("body `fish`: amplitude × ").count(),
+        3,
+        "{body_said}"
+    );
+    assert!(
+        body_said.contains(
+            "3 commands applied; not applied: 1 malformed, 0 of another run, 1 for an unknown body"
+        ),
+        "{body_said}"
+    );
+
+    // The recorded body states move by the commanded amplitude: the tail's
+    // displacement from rest over that of the uncontrolled law
+    // r(t) (A x / L) sin(2π (x/λ − t/T)) (A = 0.1, L = λ = T = 1, r = sin(π t / 2)
+    // for t < 1, head at x = 1.5), fitted over the last 20 states, after the
+    // last transition, is the last amplitude scale.
+    let states: Vec<protocol::wire::BodyStates> = log
+        .iter()
+        .filter(|(topic, _)| topic == "tisph/ctl/step/bodies/bodies")
+        .map(|(_, data)| protocol::wire::decode(data).unwrap())
+        .collect();
+    let rest = &states[0].bodies[0].positions;
+    let tail_x = rest.iter().map(|p| p[0]).fold(0.0, f64::max);
+    let tail: Vec<usize> = (0..rest.len())
+        .filter(|&i| rest[i][0] > tail_x - 0.06)
+        .collect();
+    let (mut product, mut square) = (0.0, 0.0);
+    for s in &states[states.len() - 20..] {
+        let t = s.header.time;
+        for &i in &tail {
+            let x = rest[i][0] - 1.5;
+            let free = (std::f64::consts::FRAC_PI_2 * t).sin()
+                * 0.1
+                * x
+                * (std::f64::consts::TAU * (x - t)).sin();
+            product += (s.bodies[0].positions[i][1] - rest[i][1]) * free;
+            square += free * free;
+        }
+    }
+    let scale = product / square;
+    println!("tail amplitude over the uncontrolled one: {scale}, last command {last_scale}");
+    assert!((scale - last_scale).abs() < 1e-9, "{scale} vs {last_scale}");
     let _ = std::fs::remove_dir_all(&dir);
 }
