@@ -385,6 +385,28 @@ mod tests {
     }
 
     #[test]
+    fn without_a_change_of_gait_the_midline_is_the_configured_law_bit_for_bit() {
+        for midline in midlines() {
+            let (k, w, phi) = (midline.wavenumber, midline.angular_frequency, midline.phase);
+            for t in sample_times(&midline) {
+                for j in 0..=12 {
+                    let x = 1.2 * j as f64 / 12.0;
+                    let (sin, cos) = (k * x - w * t + phi).sin_cos();
+                    let (r, dr, a) = (midline.ramp(t), midline.ramp_rate(t), midline.amplitude(x));
+                    let point = midline.undulation_midline(x, t);
+                    assert_eq!(point.y.to_bits(), (r * a * sin).to_bits());
+                    assert_eq!(
+                        point.velocity.to_bits(),
+                        (a * (dr * sin - r * w * cos)).to_bits()
+                    );
+                    let slope = r * (midline.envelope.a1 * sin + a * k * cos);
+                    assert_eq!(point.slope.to_bits(), slope.to_bits());
+                }
+            }
+        }
+    }
+
+    #[test]
     fn a_frequency_change_keeps_the_phase_continuous() {
         let before = ramped();
         let mut after = before.clone();
