@@ -10,7 +10,7 @@ use crate::recover::{Damage, RecordSink, RecoverError, read_mcap, walk};
 use crate::schemas::point_cloud_frame;
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Attachment, Channel};
-use protocol::wire::{self, Diagnostics, Forces, RunId, RunInfo, keys};
+use protocol::wire::{self, BodyCommand, Diagnostics, Forces, RunId, RunInfo, keys};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -52,8 +52,8 @@ impl LogMessage {
     /// for what is not a message of the protocol (liveliness, invalid payloads).
     ///
     /// The CBOR channels hold the bus payload itself, so it comes back bit for
-    /// bit; frames come back from their point-cloud data bit for bit; forces
-    /// and diagnostics are JSON, in which a non-finite number was written as
+    /// bit; frames come back from their point-cloud data bit for bit; forces,
+    /// diagnostics and controller commands are JSON, in which a non-finite number was written as
     /// null, and come back with NaN there.
     pub fn wire_payload(
         &self,
@@ -102,6 +102,11 @@ impl LogMessage {
             }
             keys::Topic::Diagnostics => {
                 let mut m: Diagnostics = from_json(&self.data).map_err(unreadable)?;
+                m.header.run_id = run.to_string();
+                wire::encode(&m)
+            }
+            keys::Topic::Control(_) => {
+                let mut m: BodyCommand = from_json(&self.data).map_err(unreadable)?;
                 m.header.run_id = run.to_string();
                 wire::encode(&m)
             }
