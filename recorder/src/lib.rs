@@ -3,7 +3,8 @@
 //! [`McapRecorder`] writes `run.mcap` from the protocol messages themselves (a
 //! standalone run) or from raw `(key, payload)` pairs off the bus (the
 //! `recorder` binary, through [`bus::BusSubscription`] with the `bus` feature);
-//! both write the same log. [`recover`] repairs a log whose writer was killed.
+//! both write the same log. [`read_log`] reads a log back as far as it is
+//! readable, and [`recover`] repairs a log whose writer was killed.
 //!
 //! Channels, one per key expression, each with a JSON Schema:
 //!
@@ -24,11 +25,13 @@
 pub mod bus;
 #[cfg(feature = "bus")]
 pub mod node;
+mod read;
 mod recover;
 mod schemas;
 mod writer;
 
-pub use recover::{Damage, RecoverError, RecoveryReport, recover};
+pub use read::{Damage, LogError, LogMessage, ReadReport, read_log};
+pub use recover::{RecoverError, RecoveryReport, recover};
 pub use writer::{
     ChannelCount, FILE_NAME, INVALID_TOPIC, McapRecorder, Received, Recorded, RecorderError,
     RecorderOptions, RecordingSummary, now_ns,

@@ -2,27 +2,17 @@
 //!
 //! Such a file has every chunk written before the death but no summary, and
 //! the Python `mcap` reader's default `make_reader(f).iter_messages()` then
-//! yields no message at all. [`recover`] reads the records in file order,
-//! keeps every message up to the first damaged or cut record, and writes them
-//! (with their schemas, channels and the file's metadata) into a complete file.
+//! yields no message at all. [`recover`] reads the records in file order
+//! ([`crate::read`]), keeps every message up to the first damaged or cut
+//! record, and writes them (with their schemas, channels and the file's
+//! metadata) into a complete file.
 
+use crate::read::{Damage, Entry, LogError, read_mcap_bytes, walk};
 use crate::writer::write_options;
-use mcap::read::{ChannelAccumulator, ChunkReader, parse_record};
-use mcap::records::Record;
-use std::borrow::Cow;
 use std::fmt;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
-
-/// Where a log stops being readable.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Damage {
-    /// Byte offset of the first record not read whole.
-    pub offset: u64,
-    /// What is wrong there.
-    pub reason: String,
-}
 
 /// What [`recover`] kept.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -51,13 +41,8 @@ impl fmt::Display for RecoveryReport {
 /// A log that could not be recovered at all.
 #[derive(Debug, thiserror::Error)]
 pub enum RecoverError {
-    #[error("cannot read {path}: {source}")]
-    Read {
-        path: PathBuf,
-        source: std::io::Error,
-    },
-    #[error("{path} is not an MCAP file (no magic bytes at its start)")]
-    NotMcap { path: PathBuf },
+    #[error(transparent)]
+    Log(#[from] LogError),
     #[error("the recovered file must not overwrite its input {path}")]
     SamePath { path: PathBuf },
     #[error("cannot create {path}: {source}")]
@@ -72,9 +57,6 @@ pub enum RecoverError {
     },
 }
 
-/// Bytes of a record's opcode and length.
-const RECORD_PREFIX: usize = 1 + 8;
-
 /// Rewrites the readable part of the MCAP file `input` into a complete file at `output`.
 pub fn recover(input: &Path, output: &Path) -> Result<RecoveryReport, RecoverError> {
     if input
@@ -86,15 +68,7 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoveryReport, RecoverErr
             path: input.to_path_buf(),
         });
     }
-    let bytes = std::fs::read(input).map_err(|source| RecoverError::Read {
-        path: input.to_path_buf(),
-        source,
-    })?;
-    if !bytes.starts_with(mcap::MAGIC) {
-        return Err(RecoverError::NotMcap {
-            path: input.to_path_buf(),
-        });
-    }
+    let bytes = read_mcap_bytes(input)?;
     let file = File::create(output).map_err(|source| RecoverError::Create {
         path: output.to_path_buf(),
         source,
@@ -103,152 +77,26 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoveryReport, RecoverErr
         path: output.to_path_buf(),
         source,
     };
-    let mut copier = Copier {
-        output: output.to_path_buf(),
-        writer: write_options(mcap::WriteOptions::DEFAULT_CHUNK_SIZE)
-            .create(BufWriter::new(file))
-            .map_err(write_error)?,
-        channels: ChannelAccumulator::default(),
-        messages: 0,
-    };
-    let damage = copy_records(&bytes, &mut copier)?;
-    let messages = copier.messages;
-    copier.writer.finish().map_err(write_error)?;
+    let mut writer = write_options(mcap::WriteOptions::DEFAULT_CHUNK_SIZE)
+        .create(BufWriter::new(file))
+        .map_err(write_error)?;
+    let mut messages = 0;
+    let damage = walk(&bytes, |entry| {
+        match entry {
+            Entry::Message(message) => {
+                writer.write(&message)?;
+                messages += 1;
+            }
+            Entry::Metadata(metadata) => writer.write_metadata(&metadata)?,
+            Entry::Attachment(attachment) => writer.attach(&attachment)?,
+        }
+        Ok(())
+    })
+    .map_err(write_error)?;
+    writer.finish().map_err(write_error)?;
     Ok(RecoveryReport {
         messages,
         input_bytes: bytes.len() as u64,
         damage,
     })
-}
-
-/// Walks the top-level records after the magic; returns where the damage begins, if anywhere.
-fn copy_records(bytes: &[u8], copier: &mut Copier) -> Result<Option<Damage>, RecoverError> {
-    let mut offset = mcap::MAGIC.len();
-    loop {
-        let damage = |reason: String| {
-            Ok(Some(Damage {
-                offset: offset as u64,
-                reason,
-            }))
-        };
-        let rest = &bytes[offset..];
-        if rest.is_empty() {
-            return damage(
-                "the file ends before its data-end record: the writer stopped before finish()"
-                    .to_string(),
-            );
-        }
-        if rest.len() < RECORD_PREFIX {
-            return damage(format!(
-                "a record header is cut off after {} bytes",
-                rest.len()
-            ));
-        }
-        let opcode = rest[0];
-        let length = u64::from_le_bytes(rest[1..RECORD_PREFIX].try_into().expect("8 bytes"));
-        let available = (rest.len() - RECORD_PREFIX) as u64;
-        if length > available {
-            return damage(format!(
-                "record 0x{opcode:02x} of {length} bytes is cut off after {available}"
-            ));
-        }
-        let body = &rest[RECORD_PREFIX..RECORD_PREFIX + length as usize];
-        match copier.take(opcode, body) {
-            Ok(Step::Next) => offset += RECORD_PREFIX + length as usize,
-            Ok(Step::DataEnd) => return Ok(None),
-            Err(Failure::Damaged(reason)) => {
-                return damage(format!("record 0x{opcode:02x}: {reason}"));
-            }
-            Err(Failure::Output(e)) => return Err(e),
-        }
-    }
-}
-
-enum Step {
-    Next,
-    DataEnd,
-}
-
-enum Failure {
-    /// The input is unreadable here.
-    Damaged(String),
-    /// The output could not be written.
-    Output(RecoverError),
-}
-
-struct Copier {
-    output: PathBuf,
-    writer: mcap::Writer<BufWriter<File>>,
-    channels: ChannelAccumulator<'static>,
-    messages: u64,
-}
-
-impl Copier {
-    fn take(&mut self, opcode: u8, body: &[u8]) -> Result<Step, Failure> {
-        let damaged = |e: mcap::McapError| Failure::Damaged(e.to_string());
-        match parse_record(opcode, body).map_err(damaged)? {
-            Record::Chunk { header, data } => {
-                // Messages before a damaged record inside the chunk are kept.
-                for record in ChunkReader::new(header, &data).map_err(damaged)? {
-                    self.copy(record.map_err(damaged)?)?;
-                }
-                Ok(Step::Next)
-            }
-            Record::DataEnd(_) | Record::Footer(_) => Ok(Step::DataEnd),
-            record => {
-                self.copy(record)?;
-                Ok(Step::Next)
-            }
-        }
-    }
-
-    /// Copies a schema, channel, message, metadata or attachment record; skips indexes.
-    fn copy(&mut self, record: Record<'_>) -> Result<(), Failure> {
-        let damaged = |e: mcap::McapError| Failure::Damaged(e.to_string());
-        let path = &self.output;
-        let output = |source| {
-            Failure::Output(RecoverError::Write {
-                path: path.clone(),
-                source,
-            })
-        };
-        match record {
-            Record::Schema { header, data } => self
-                .channels
-                .add_schema(header, Cow::Owned(data.into_owned()))
-                .map_err(damaged),
-            Record::Channel(channel) => self.channels.add_channel(channel).map_err(damaged),
-            Record::Message { header, data } => {
-                let channel = self.channels.get(header.channel_id).ok_or_else(|| {
-                    Failure::Damaged(format!(
-                        "message {} on channel {} that was never defined",
-                        header.sequence, header.channel_id
-                    ))
-                })?;
-                self.writer
-                    .write(&mcap::Message {
-                        channel,
-                        sequence: header.sequence,
-                        log_time: header.log_time,
-                        publish_time: header.publish_time,
-                        data,
-                    })
-                    .map_err(output)?;
-                self.messages += 1;
-                Ok(())
-            }
-            Record::Metadata(metadata) => self.writer.write_metadata(&metadata).map_err(output),
-            Record::Attachment { header, data, .. } => self
-                .writer
-                .attach(&mcap::Attachment {
-                    log_time: header.log_time,
-                    create_time: header.create_time,
-                    name: header.name,
-                    media_type: header.media_type,
-                    data,
-                })
-                .map_err(output),
-            _ => Ok(()),
-        }
-    }
 }

@@ -11,7 +11,8 @@
 //! same inputs; their schema documents the decoded CBOR value.
 
 use base64::Engine;
-use protocol::wire::{self, Message, ParticleFrame};
+use protocol::wire::{self, Header, Message, ParticleFrame};
+use serde::Deserialize;
 use serde_json::{Value, json};
 
 /// What a channel carries.
@@ -342,6 +343,66 @@ pub(crate) fn point_cloud_json(frame: &ParticleFrame) -> Vec<u8> {
     serde_json::to_vec(&message).expect("a JSON value serialises")
 }
 
+/// The particle frame of a `foxglove.PointCloud` JSON message, under `header`:
+/// the inverse of [`point_cloud_json`], reading each field where the
+/// message's `fields` say it is.
+pub(crate) fn point_cloud_frame(message: &[u8], header: Header) -> Result<ParticleFrame, String> {
+    #[derive(Deserialize)]
+    struct Cloud {
+        point_stride: usize,
+        fields: Vec<CloudField>,
+        data: String,
+    }
+    #[derive(Deserialize)]
+    struct CloudField {
+        name: String,
+        offset: usize,
+        #[serde(rename = "type")]
+        numeric_type: u32,
+    }
+    let cloud: Cloud =
+        serde_json::from_slice(message).map_err(|e| format!("not a point cloud: {e}"))?;
+    let data = base64::engine::general_purpose::STANDARD
+        .decode(&cloud.data)
+        .map_err(|e| format!("point cloud data: {e}"))?;
+    let stride = cloud.point_stride;
+    if stride == 0 || data.len() % stride != 0 {
+        return Err(format!(
+            "{} bytes of point data are no whole number of points of {stride} bytes",
+            data.len()
+        ));
+    }
+    let offset = |name: &str, numeric_type: u32, size: usize| {
+        let field = cloud
+            .fields
+            .iter()
+            .find(|f| f.name == name)
+            .ok_or_else(|| format!("the point cloud has no field `{name}`"))?;
+        if field.numeric_type != numeric_type || field.offset + size > stride {
+            return Err(format!(
+                "field `{name}`: type {} at offset {} in points of {stride} bytes; expected type {numeric_type}",
+                field.numeric_type, field.offset
+            ));
+        }
+        Ok(field.offset)
+    };
+    let [x, y, vx, vy, p] = ["x", "y", "vx", "vy", "pressure"].map(|name| offset(name, FLOAT64, 8));
+    let (x, y, vx, vy, p, kind) = (x?, y?, vx?, vy?, p?, offset("kind", UINT8, 1)?);
+    let points = || data.chunks_exact(stride);
+    let f64_at = |point: &[u8], at: usize| {
+        f64::from_le_bytes(point[at..at + 8].try_into().expect("8 bytes"))
+    };
+    let frame = ParticleFrame {
+        header,
+        positions: points().map(|q| [f64_at(q, x), f64_at(q, y)]).collect(),
+        velocities: points().map(|q| [f64_at(q, vx), f64_at(q, vy)]).collect(),
+        pressure: points().map(|q| f64_at(q, p)).collect(),
+        kind: points().map(|q| q[kind]).collect(),
+    };
+    frame.check()?;
+    Ok(frame)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -458,6 +519,46 @@ mod tests {
         let fields = message["fields"].as_array().unwrap();
         let last = fields.last().unwrap();
         assert_eq!(last["offset"].as_u64().unwrap() + 1, POINT_STRIDE as u64);
+    }
+
+    #[test]
+    fn point_cloud_reads_back_bit_exactly() {
+        let run = RunId::new("r").unwrap();
+        let frame = ParticleFrame {
+            header: Header::new(&run, 7, 0.5),
+            positions: vec![[0.5, -0.0], [f64::MIN_POSITIVE / 4.0, 1.0 / 3.0]],
+            velocities: vec![[3.0, 4.0], [-1e-300, 0.0]],
+            pressure: vec![101.5, -2.0],
+            kind: vec![KIND_FLUID, KIND_BODY],
+        };
+        let back = point_cloud_frame(&point_cloud_json(&frame), frame.header.clone()).unwrap();
+        assert_eq!(back, frame);
+        assert_eq!(back.positions[0][1].to_bits(), (-0.0f64).to_bits());
+    }
+
+    #[test]
+    fn point_cloud_without_a_field_or_with_a_bad_kind_is_rejected() {
+        let run = RunId::new("r").unwrap();
+        let frame = ParticleFrame {
+            header: Header::new(&run, 0, 0.0),
+            positions: vec![[0.0, 0.0]],
+            velocities: vec![[0.0, 0.0]],
+            pressure: vec![0.0],
+            kind: vec![KIND_FLUID],
+        };
+        let mut message: Value = serde_json::from_slice(&point_cloud_json(&frame)).unwrap();
+        let mut data = base64::engine::general_purpose::STANDARD
+            .decode(message["data"].as_str().unwrap())
+            .unwrap();
+        data[48] = 9;
+        message["data"] = json!(base64::engine::general_purpose::STANDARD.encode(&data));
+        let e =
+            point_cloud_frame(message.to_string().as_bytes(), frame.header.clone()).unwrap_err();
+        assert!(e.contains("kind[0] = 9"), "{e}");
+        message["fields"].as_array_mut().unwrap().remove(5);
+        let e =
+            point_cloud_frame(message.to_string().as_bytes(), frame.header.clone()).unwrap_err();
+        assert!(e.contains("no field `pressure`"), "{e}");
     }
 
     #[test]

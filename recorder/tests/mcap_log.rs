@@ -8,7 +8,7 @@ use common::{FRAME_EVERY, STEPS, Step, body_node, run, steps};
 use protocol::wire::{
     self, BodyStates, Forces, Header, Message, ParticleFrame, RunId, StepRequest, keys,
 };
-use recorder::{INVALID_TOPIC, McapRecorder, Recorded, RecorderOptions, recover};
+use recorder::{INVALID_TOPIC, McapRecorder, Recorded, RecorderOptions, read_log as read, recover};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -431,6 +431,71 @@ fn a_log_cut_inside_a_chunk_keeps_every_chunk_before_the_cut() {
     assert!(damage.reason.contains("cut off"), "{report}");
     assert_eq!(report.messages, messages_before[cut_chunk]);
     assert_eq!(read_log(&fixed).len() as u64, report.messages);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The frames and body states `recorder::read_log` decodes from a log, by step.
+fn frames_and_states(path: &Path) -> (Vec<ParticleFrame>, Vec<BodyStates>, recorder::ReadReport) {
+    let (mut frames, mut states) = (Vec::new(), Vec::new());
+    let report = read(path, |m| {
+        if let Some(frame) = m.particle_frame() {
+            frames.push(frame.unwrap());
+        }
+        if m.is_body_states() {
+            states.push(wire::decode(m.data).unwrap());
+        }
+    })
+    .unwrap();
+    (frames, states, report)
+}
+
+#[test]
+fn read_log_gives_back_every_frame_and_stops_where_a_log_is_cut() {
+    let dir = temp_dir("read");
+    let path = dir.join("run.mcap");
+    record_typed(&path, &small_chunks()).finish().unwrap();
+    let (frames, states, report) = frames_and_states(&path);
+    let recorded: Vec<Step> = steps();
+    let expected: Vec<&ParticleFrame> = recorded.iter().filter_map(|s| s.frame.as_ref()).collect();
+    assert_eq!(frames.len(), expected.len());
+    for (back, frame) in frames.iter().zip(&expected) {
+        assert_eq!(back.header.step, frame.header.step);
+        assert_eq!(back.header.run_id, "r1");
+        assert!((back.header.time - frame.header.time).abs() < 1e-9);
+        assert_eq!(bits(&back.positions), bits(&frame.positions));
+        assert_eq!(bits(&back.velocities), bits(&frame.velocities));
+        assert_eq!(back.kind, frame.kind);
+    }
+    assert_eq!(states.len() as u64, STEPS);
+    assert_eq!(states[3], recorded[3].states);
+    assert_eq!(report.damage, None);
+    assert_eq!(report.messages, expected_counts().values().sum::<u64>());
+
+    // A writer that died: every message, and the end named.
+    let died = dir.join("died.mcap");
+    record_and_die(&died);
+    let (frames, _, report) = frames_and_states(&died);
+    assert_eq!(frames.len(), expected.len());
+    let damage = report.damage.expect("the file was not finished");
+    assert!(damage.reason.contains("before finish()"), "{damage:?}");
+    // The same cut in the middle: what comes before the cut, and where it stopped.
+    let bytes = std::fs::read(&died).unwrap();
+    let cut = dir.join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let (frames, _, report) = frames_and_states(&cut);
+    let damage = report.damage.expect("a cut log is damaged");
+    assert!(damage.offset <= bytes.len() as u64 / 2, "{damage:?}");
+    assert!(
+        !frames.is_empty() && frames.len() < expected.len(),
+        "{} frames",
+        frames.len()
+    );
+    assert!(
+        read(&dir.join("missing.mcap"), |_| {})
+            .unwrap_err()
+            .to_string()
+            .contains("missing.mcap")
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
