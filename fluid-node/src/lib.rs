@@ -6,6 +6,7 @@
 pub mod bodies;
 pub mod fem;
 pub mod fem_internal;
+pub mod frames;
 pub mod kernel;
 pub mod link;
 pub mod mls;

@@ -209,6 +209,17 @@ pub fn vorticity(gradient: &[[f64; 4]]) -> Vec<f64> {
     gradient.iter().map(|g| g[2] - g[1]).collect()
 }
 
+/// Vorticity at every particle from the renormalised velocity gradient (zero
+/// at boundary particles); `cells` sorted with `particles`, pairs built.
+pub fn particle_vorticity<K: Kernel>(k: &K, cells: &CellList, particles: &Particles) -> Vec<f64> {
+    let n = particles.len();
+    let mut renorm = vec![IDENTITY; n];
+    let mut grad = vec![[0.0; 4]; n];
+    renormalisation(k, cells, particles, &mut renorm);
+    velocity_gradient(k, cells, particles, &particles.vel, &renorm, &mut grad);
+    vorticity(&grad)
+}
+
 /// Morris et al. 1997 viscous acceleration (thesis eq. 4.0.17, denominator
 /// corrected to ρ_i + ρ_j): Σ_j m_j 4ν (r_ij·∇_iW_ij) / ((ρ_i+ρ_j)(r²+η²)) u_ij,
 /// η = 0.1h, at fluid particles; boundary neighbours carry `wall_vel`.

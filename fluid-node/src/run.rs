@@ -610,7 +610,7 @@ fn start(config: &SceneConfig, link: &mut dyn Link) -> Result<Simulation> {
 }
 
 /// Every particle, in id order, as a wire frame.
-fn particle_frame(sim: &mut Simulation, run: &RunId) -> ParticleFrame {
+pub(crate) fn particle_frame(sim: &mut Simulation, run: &RunId) -> ParticleFrame {
     let p = &sim.particles;
     let order = p.id_order();
     ParticleFrame {

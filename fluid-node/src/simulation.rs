@@ -1056,21 +1056,9 @@ impl Simulation {
     /// Vorticity at every particle (zero at boundary particles).
     pub fn vorticity(&mut self) -> Vec<f64> {
         self.sort();
-        let n = self.particles.len();
-        let mut renorm = vec![operators::IDENTITY; n];
-        let mut grad = vec![[0.0; 4]; n];
         with_kernel!(self.kernel, |k| {
-            operators::renormalisation(&k, &self.cells, &self.particles, &mut renorm);
-            operators::velocity_gradient(
-                &k,
-                &self.cells,
-                &self.particles,
-                &self.particles.vel,
-                &renorm,
-                &mut grad,
-            );
-        });
-        operators::vorticity(&grad)
+            operators::particle_vorticity(&k, &self.cells, &self.particles)
+        })
     }
 
     /// SHA-256 of the bits of every fluid particle's position and velocity, in id order.

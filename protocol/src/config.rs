@@ -134,10 +134,12 @@ pub struct SolverConfig {
     pub wall_velocity: WallVelocity,
 }
 
-fn default_kernel() -> KernelChoice {
+/// The kernel of a scene that names none (the thesis's).
+pub fn default_kernel() -> KernelChoice {
     KernelChoice::CubicSpline
 }
-fn default_h_over_dx() -> f64 {
+/// The h/dx of a scene that names none.
+pub fn default_h_over_dx() -> f64 {
     1.3
 }
 fn default_shifting_coefficient() -> f64 {

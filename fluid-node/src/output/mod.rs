@@ -2,6 +2,7 @@
 //! x–y charts with their CSV data, ParaView time series (VTU + PVD) and the
 //! reference tables of `data/`. It takes plain slices and knows nothing of the solver.
 
+pub mod animation;
 pub mod centerlines;
 pub mod chart;
 mod colormap;
@@ -90,6 +91,20 @@ fn ensure_fonts() -> Result<()> {
     Ok(())
 }
 
+/// Smallest box holding all finite points, or None when there are none.
+pub fn extent(points: &[[f64; 2]]) -> Option<([f64; 2], [f64; 2])> {
+    points
+        .iter()
+        .filter(|r| r[0].is_finite() && r[1].is_finite())
+        .fold(None, |acc, r| {
+            let (min, max) = acc.unwrap_or((*r, *r));
+            Some((
+                [min[0].min(r[0]), min[1].min(r[1])],
+                [max[0].max(r[0]), max[1].max(r[1])],
+            ))
+        })
+}
+
 /// Creates the parent directory of `path` if it has one.
 fn create_parent_dir(path: &Path) -> Result<()> {
     match path.parent() {
@@ -100,7 +115,7 @@ fn create_parent_dir(path: &Path) -> Result<()> {
 }
 
 /// A number as a short label: up to 4 significant digits, scientific outside [1e-3, 1e5).
-fn format_number(value: f64) -> String {
+pub fn format_number(value: f64) -> String {
     if value == 0.0 || !value.is_finite() {
         return if value == 0.0 {
             "0".into()
