@@ -4,6 +4,7 @@
 mod bench;
 mod coupling_bench;
 mod launcher;
+mod render;
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
@@ -66,6 +67,19 @@ enum Command {
         /// The complete file to write (default: <LOG stem>.recovered.mcap beside it).
         #[arg(short = 'o', long)]
         output: Option<PathBuf>,
+    },
+    /// Draw the particle frames of a run.mcap as PNG images and an animated
+    /// GIF, on one colour scale for the whole run, with the bodies' outlines
+    /// and the simulated time; needs nothing but the log.
+    Render {
+        /// The log.
+        log: PathBuf,
+        /// Output directory (default: render/ beside the log).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// The field the fluid particles are coloured by: speed, pressure or vorticity.
+        #[arg(long, default_value = "speed")]
+        field: fluid_node::output::fields::Field,
     },
     /// Benchmarks.
     Bench {
@@ -319,6 +333,9 @@ fn main() -> ExitCode {
         }
         Command::Scenes => scenes(),
         Command::Recover { log, output } => recover(&log, output),
+        Command::Render { log, out, field } => {
+            render::render(render::RenderArgs { log, out, field })
+        }
         Command::Bench { what } => bench::run(what),
     };
     match result {

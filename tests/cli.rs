@@ -124,18 +124,20 @@ fn bad_input_gives_errors_that_name_the_cause() {
     assert!(err.contains("resolution.dx"), "{err}");
 }
 
+/// `tisph run cavity_re100 --standalone` into `out` with the `set` overrides and no field PNGs.
+fn standalone_cavity(out: &std::path::Path, set: &[&str]) {
+    let mut command = tisph();
+    command.args(["run", "cavity_re100", "--quiet", "--standalone"]);
+    for value in set.iter().chain(&["output.png=false"]) {
+        command.args(["--set", value]);
+    }
+    assert!(command.arg("--out").arg(out).status().unwrap().success());
+}
+
 #[test]
 fn recover_rewrites_a_truncated_log_and_says_where_the_damage_began() {
     let out = temp_dir("recover");
-    let status = tisph()
-        .args(["run", "cavity_re100", "--quiet", "--standalone"])
-        .args(["--set", "resolution.dx=0.05", "--set", "time.end=1"])
-        .args(["--set", "output.png=false"])
-        .arg("--out")
-        .arg(&out)
-        .status()
-        .unwrap();
-    assert!(status.success());
+    standalone_cavity(&out, &["resolution.dx=0.05", "time.end=1"]);
     let log = std::fs::read(out.join("run.mcap")).unwrap();
     // A recorder killed mid-run: the file cut at 60 %, no summary or footer.
     let cut = out.join("cut.mcap");
@@ -154,5 +156,107 @@ fn recover_rewrites_a_truncated_log_and_says_where_the_damage_began() {
     let o = tisph().arg("recover").arg(&cut).output().unwrap();
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("not an MCAP file"));
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// Frames of a `tisph render` output directory: the PNG files of `field` and the GIF's frames (with their delay).
+fn rendered(dir: &std::path::Path, field: &str) -> (usize, usize, Vec<u16>) {
+    let pngs = std::fs::read_dir(dir)
+        .unwrap()
+        .filter(|e| {
+            let name = e.as_ref().unwrap().file_name().into_string().unwrap();
+            name.starts_with(&format!("{field}_")) && name.ends_with(".png")
+        })
+        .count();
+    let mut options = gif::DecodeOptions::new();
+    options.set_color_output(gif::ColorOutput::Indexed);
+    let file = std::fs::File::open(dir.join(format!("{field}.gif"))).unwrap();
+    let mut decoder = options.read_info(file).unwrap();
+    let mut delays = Vec::new();
+    while let Some(frame) = decoder.read_next_frame().unwrap() {
+        delays.push(frame.delay);
+    }
+    (pngs, delays.len(), delays)
+}
+
+/// Particle frames in a complete log.
+fn frames_in(log: &[u8]) -> usize {
+    mcap::MessageStream::new(log)
+        .unwrap()
+        .map(Result::unwrap)
+        .filter(|m| m.channel.schema.as_ref().unwrap().name == "foxglove.PointCloud")
+        .count()
+}
+
+#[test]
+fn render_draws_every_frame_of_a_log_and_what_a_cut_log_still_holds() {
+    let out = temp_dir("render");
+    standalone_cavity(&out, &["time.end=0.5", "output.frames=10"]);
+    let log = std::fs::read(out.join("run.mcap")).unwrap();
+    // 10 frames spread over the run and one at its end.
+    let frames = frames_in(&log);
+    assert_eq!(frames, 11);
+
+    // Default output: render/ beside the log.
+    let o = tisph()
+        .args(["render", "--field", "vorticity"])
+        .arg(out.join("run.mcap"))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(text.contains("11 frames from t = 0"), "{text}");
+    let (pngs, gif_frames, delays) = rendered(&out.join("render"), "vorticity");
+    assert_eq!((pngs, gif_frames), (frames, frames));
+    assert!(
+        delays.iter().all(|&d| d == 10),
+        "{delays:?} (hundredths of a second)"
+    );
+
+    // A recorder killed mid-run: the log cut at 75 % (its first chunk is about
+    // half the file). The frames of the chunks before the cut, those that
+    // `tisph recover` keeps, are drawn, and the damage is named.
+    let cut = out.join("cut.mcap");
+    std::fs::write(&cut, &log[..log.len() * 3 / 4]).unwrap();
+    let o = tisph().arg("recover").arg(&cut).output().unwrap();
+    assert!(o.status.success());
+    let readable = frames_in(&std::fs::read(out.join("cut.recovered.mcap")).unwrap());
+    assert!(
+        readable > 0 && readable < frames,
+        "{readable} of {frames} frames before the cut"
+    );
+    let cut_out = out.join("cut-render");
+    let o = tisph()
+        .args(["render", "--field", "pressure"])
+        .arg(&cut)
+        .arg("--out")
+        .arg(&cut_out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains(&format!("rendered the {readable} frames before the damage")),
+        "{err}"
+    );
+    assert!(
+        err.contains("stops being readable at byte") && err.contains("tisph recover"),
+        "{err}"
+    );
+    assert_eq!(rendered(&cut_out, "pressure").0, readable);
+    assert_eq!(rendered(&cut_out, "pressure").1, readable);
+
+    // An unknown field is a usage error naming the fields.
+    let o = tisph()
+        .args(["render", "--field", "temperature"])
+        .arg(&cut)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("temperature") && err.contains("speed, pressure and vorticity"),
+        "{err}"
+    );
     let _ = std::fs::remove_dir_all(&out);
 }
