@@ -439,6 +439,66 @@ mod tests {
     }
 
     #[test]
+    fn each_frame_gets_the_outlines_of_the_body_states_of_its_step() {
+        use protocol::wire::{BodyStateMsg, Header, NodeName, RunId};
+        let dir = temp_dir("outlines");
+        let path = dir.join("run.mcap");
+        let run = RunId::new("r").unwrap();
+        let mut log =
+            recorder::McapRecorder::create(&path, &run, &recorder::RecorderOptions::default())
+                .unwrap();
+        let node = NodeName::new("bodies").unwrap();
+        // The body is a triangle shifted by the step.
+        let states = |step: u64| BodyStates {
+            header: Header::new(&run, step, step as f64),
+            bodies: vec![BodyStateMsg {
+                name: "fish".into(),
+                positions: vec![[0.5, 0.5]],
+                velocities: vec![[0.0, 0.0]],
+                normals: vec![[0.0, 0.0]],
+                surface_positions: vec![[0.0, step as f64], [1.0, 0.0], [0.0, 1.0]],
+                surface_normals: vec![[0.0, 0.0]; 3],
+                surface_weights: vec![1.0; 3],
+                surface_velocities: vec![[0.0, 0.0]; 3],
+                volumes: vec![1.0],
+            }],
+        };
+        let frame = |step: u64| ParticleFrame {
+            header: Header::new(&run, step, step as f64),
+            positions: vec![[0.5, 0.5], [0.0, 0.0]],
+            velocities: vec![[0.0, 0.0]; 2],
+            pressure: vec![0.0; 2],
+            kind: vec![KIND_BODY, KIND_FLUID],
+        };
+        // As a run records them: the states of a step, then its frame; the
+        // last frame's step has no states.
+        for step in 0..3 {
+            log.record_body_states(&node, &states(step), 1).unwrap();
+            if step != 1 {
+                log.record_frame(&frame(step), 1).unwrap();
+            }
+        }
+        log.record_frame(&frame(3), 1).unwrap();
+        log.finish().unwrap();
+        let read = read_frames(&path).unwrap();
+        assert!(read.problems.is_empty(), "{:?}", read.problems);
+        let outlines: Vec<(u64, Vec<Vec<[f64; 2]>>)> = read
+            .frames
+            .into_iter()
+            .map(|f| (f.frame.header.step, f.outlines))
+            .collect();
+        assert_eq!(
+            outlines,
+            [
+                (0, vec![states(0).bodies[0].surface_positions.clone()]),
+                (2, vec![states(2).bodies[0].surface_positions.clone()]),
+                (3, vec![]),
+            ]
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
     fn old_frames_of_the_field_are_removed_and_nothing_else() {
         let dir = temp_dir("old");
         for name in [
