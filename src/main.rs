@@ -4,6 +4,7 @@
 mod bench;
 mod coupling_bench;
 mod launcher;
+mod render;
 mod replay;
 
 use anyhow::{Context, Result, bail};
@@ -71,6 +72,19 @@ enum Command {
     /// Re-publish a recorded run on the bus as if live, or re-simulate its
     /// fluid from the recorded body states (--fluid).
     Replay(replay::ReplayArgs),
+    /// Draw the particle frames of a run.mcap as PNG images and an animated
+    /// GIF, on one colour scale for the whole run, with the bodies' outlines
+    /// and the simulated time; needs nothing but the log.
+    Render {
+        /// The log.
+        log: PathBuf,
+        /// Output directory (default: render/ beside the log).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// The field the fluid particles are coloured by: speed, pressure or vorticity.
+        #[arg(long, default_value = "speed")]
+        field: fluid_node::output::fields::Field,
+    },
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -333,6 +347,9 @@ fn main() -> ExitCode {
         Command::Scenes => scenes(),
         Command::Recover { log, output } => recover(&log, output),
         Command::Replay(args) => replay::replay(args),
+        Command::Render { log, out, field } => {
+            render::render(render::RenderArgs { log, out, field })
+        }
         Command::Bench { what } => bench::run(what),
     };
     match result {

@@ -7,10 +7,10 @@
 //! CBOR payload it had on the bus.
 
 use crate::recover::{Damage, RecordSink, RecoverError, read_mcap, walk};
-use crate::schemas::point_cloud_frame;
+use crate::schemas::{ChannelKind, point_cloud_frame};
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Attachment, Channel};
-use protocol::wire::{self, BodyCommand, Diagnostics, Forces, RunId, RunInfo, keys};
+use protocol::wire::{self, BodyCommand, Diagnostics, Forces, ParticleFrame, RunId, RunInfo, keys};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -47,6 +47,18 @@ pub enum PayloadError {
 }
 
 impl LogMessage {
+    /// The particle frame of a frame message in run `run` (`None` for other
+    /// messages): every particle bit for bit, the time to the nanosecond.
+    pub fn particle_frame(&self, run: &RunId) -> Option<Result<ParticleFrame, String>> {
+        (self.schema == ChannelKind::Frame.schema_name())
+            .then(|| point_cloud_frame(&self.data, run, self.sequence))
+    }
+
+    /// True for a message of body states (its data is their CBOR bus payload).
+    pub fn is_body_states(&self) -> bool {
+        self.schema == ChannelKind::BodyStates.schema_name()
+    }
+
     /// The bus payload this message was recorded from, with its header's run
     /// id replaced by `run` when given, and its topic in `run`'s keys; `None`
     /// for what is not a message of the protocol (liveliness, invalid payloads).
