@@ -4,6 +4,8 @@
 mod bench;
 mod coupling_bench;
 mod launcher;
+mod render;
+mod replay;
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
@@ -66,6 +68,22 @@ enum Command {
         /// The complete file to write (default: <LOG stem>.recovered.mcap beside it).
         #[arg(short = 'o', long)]
         output: Option<PathBuf>,
+    },
+    /// Re-publish a recorded run on the bus as if live, or re-simulate its
+    /// fluid from the recorded body states (--fluid).
+    Replay(replay::ReplayArgs),
+    /// Draw the particle frames of a run.mcap as PNG images and an animated
+    /// GIF, on one colour scale for the whole run, with the bodies' outlines
+    /// and the simulated time; needs nothing but the log.
+    Render {
+        /// The log.
+        log: PathBuf,
+        /// Output directory (default: render/ beside the log).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// The field the fluid particles are coloured by: speed, pressure or vorticity.
+        #[arg(long, default_value = "speed")]
+        field: fluid_node::output::fields::Field,
     },
     /// Benchmarks.
     Bench {
@@ -142,39 +160,15 @@ fn run(args: RunArgs) -> Result<ExitCode> {
         .out
         .clone()
         .unwrap_or_else(|| Path::new("out").join(&config.scene));
-    let bar = if args.quiet {
-        ProgressBar::hidden()
-    } else {
-        let bar = ProgressBar::with_draw_target(Some(1000), ProgressDrawTarget::stderr());
-        if !std::io::stderr().is_terminal() {
-            bar.set_draw_target(ProgressDrawTarget::hidden());
-        }
-        bar.set_style(
-            ProgressStyle::with_template("{prefix} [{bar:30}] {msg} ETA {eta}")
-                .context("progress template")?
-                .progress_chars("=> "),
-        );
-        bar.set_prefix(config.scene.clone());
-        bar
-    };
+    let bar = progress_bar(&config.scene, args.quiet)?;
     // The first Ctrl-C stops the run cleanly (outputs and log written), a second ends tisph.
     let stop = protocol::node::stop_on_signals().context("handling SIGINT and SIGTERM")?;
     let ok = if args.standalone {
-        let mut on_progress = |p: &Progress| {
-            bar.set_position((1000.0 * p.time / p.end).round() as u64);
-            bar.set_message(format!(
-                "t = {:.3}/{:.3}, step {}, {:.0} steps/s",
-                p.time,
-                p.end,
-                p.steps,
-                p.steps as f64 / p.elapsed.max(1e-9)
-            ));
-        };
         let outcome = run_standalone(
             config.clone(),
             &out,
             RunId::new(&run_id)?,
-            &mut on_progress,
+            &mut bar_progress(&bar),
             &stop,
         )?;
         bar.finish_and_clear();
@@ -202,6 +196,39 @@ fn run(args: RunArgs) -> Result<ExitCode> {
     } else {
         ExitCode::from(1)
     })
+}
+
+/// The progress bar of a run on a terminal (hidden when `quiet` or when
+/// stderr is not a terminal).
+fn progress_bar(prefix: &str, quiet: bool) -> Result<ProgressBar> {
+    if quiet {
+        return Ok(ProgressBar::hidden());
+    }
+    let bar = ProgressBar::with_draw_target(Some(1000), ProgressDrawTarget::stderr());
+    if !std::io::stderr().is_terminal() {
+        bar.set_draw_target(ProgressDrawTarget::hidden());
+    }
+    bar.set_style(
+        ProgressStyle::with_template("{prefix} [{bar:30}] {msg} ETA {eta}")
+            .context("progress template")?
+            .progress_chars("=> "),
+    );
+    bar.set_prefix(prefix.to_string());
+    Ok(bar)
+}
+
+/// A progress callback of a run in this process that moves `bar`.
+fn bar_progress(bar: &ProgressBar) -> impl FnMut(&Progress) + '_ {
+    move |p: &Progress| {
+        bar.set_position((1000.0 * p.time / p.end).round() as u64);
+        bar.set_message(format!(
+            "t = {:.3}/{:.3}, step {}, {:.0} steps/s",
+            p.time,
+            p.end,
+            p.steps,
+            p.steps as f64 / p.elapsed.max(1e-9)
+        ));
+    }
 }
 
 /// The one-paragraph result of a run, from its summary.json.
@@ -319,6 +346,10 @@ fn main() -> ExitCode {
         }
         Command::Scenes => scenes(),
         Command::Recover { log, output } => recover(&log, output),
+        Command::Replay(args) => replay::replay(args),
+        Command::Render { log, out, field } => {
+            render::render(render::RenderArgs { log, out, field })
+        }
         Command::Bench { what } => bench::run(what),
     };
     match result {

@@ -133,18 +133,20 @@ fn bad_input_gives_errors_that_name_the_cause() {
     assert!(err.contains("heave") && err.contains("surge"), "{err}");
 }
 
+/// `tisph run cavity_re100 --standalone` into `out` with the `set` overrides and no field PNGs.
+fn standalone_cavity(out: &std::path::Path, set: &[&str]) {
+    let mut command = tisph();
+    command.args(["run", "cavity_re100", "--quiet", "--standalone"]);
+    for value in set.iter().chain(&["output.png=false"]) {
+        command.args(["--set", value]);
+    }
+    assert!(command.arg("--out").arg(out).status().unwrap().success());
+}
+
 #[test]
 fn recover_rewrites_a_truncated_log_and_says_where_the_damage_began() {
     let out = temp_dir("recover");
-    let status = tisph()
-        .args(["run", "cavity_re100", "--quiet", "--standalone"])
-        .args(["--set", "resolution.dx=0.05", "--set", "time.end=1"])
-        .args(["--set", "output.png=false"])
-        .arg("--out")
-        .arg(&out)
-        .status()
-        .unwrap();
-    assert!(status.success());
+    standalone_cavity(&out, &["resolution.dx=0.05", "time.end=1"]);
     let log = std::fs::read(out.join("run.mcap")).unwrap();
     // A recorder killed mid-run: the file cut at 60 %, no summary or footer.
     let cut = out.join("cut.mcap");
@@ -164,4 +166,236 @@ fn recover_rewrites_a_truncated_log_and_says_where_the_damage_began() {
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("not an MCAP file"));
     let _ = std::fs::remove_dir_all(&out);
+}
+
+/// Frames of a `tisph render` output directory: the PNG files of `field` and the GIF's frames (with their delay).
+fn rendered(dir: &std::path::Path, field: &str) -> (usize, usize, Vec<u16>) {
+    let pngs = std::fs::read_dir(dir)
+        .unwrap()
+        .filter(|e| {
+            let name = e.as_ref().unwrap().file_name().into_string().unwrap();
+            name.starts_with(&format!("{field}_")) && name.ends_with(".png")
+        })
+        .count();
+    let mut options = gif::DecodeOptions::new();
+    options.set_color_output(gif::ColorOutput::Indexed);
+    let file = std::fs::File::open(dir.join(format!("{field}.gif"))).unwrap();
+    let mut decoder = options.read_info(file).unwrap();
+    let mut delays = Vec::new();
+    while let Some(frame) = decoder.read_next_frame().unwrap() {
+        delays.push(frame.delay);
+    }
+    (pngs, delays.len(), delays)
+}
+
+/// Particle frames in a complete log.
+fn frames_in(log: &[u8]) -> usize {
+    mcap::MessageStream::new(log)
+        .unwrap()
+        .map(Result::unwrap)
+        .filter(|m| m.channel.schema.as_ref().unwrap().name == "foxglove.PointCloud")
+        .count()
+}
+
+#[test]
+fn render_draws_every_frame_of_a_log_and_what_a_cut_log_still_holds() {
+    let out = temp_dir("render");
+    standalone_cavity(&out, &["time.end=0.5", "output.frames=10"]);
+    let log = std::fs::read(out.join("run.mcap")).unwrap();
+    // 10 frames spread over the run and one at its end.
+    let frames = frames_in(&log);
+    assert_eq!(frames, 11);
+
+    // Default output: render/ beside the log.
+    let o = tisph()
+        .args(["render", "--field", "vorticity"])
+        .arg(out.join("run.mcap"))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(text.contains("11 frames from t = 0"), "{text}");
+    let (pngs, gif_frames, delays) = rendered(&out.join("render"), "vorticity");
+    assert_eq!((pngs, gif_frames), (frames, frames));
+    assert!(
+        delays.iter().all(|&d| d == 10),
+        "{delays:?} (hundredths of a second)"
+    );
+
+    // A recorder killed mid-run: the log cut at 75 % (its first chunk is about
+    // half the file). The frames of the chunks before the cut, those that
+    // `tisph recover` keeps, are drawn, and the damage is named.
+    let cut = out.join("cut.mcap");
+    std::fs::write(&cut, &log[..log.len() * 3 / 4]).unwrap();
+    let o = tisph().arg("recover").arg(&cut).output().unwrap();
+    assert!(o.status.success());
+    let readable = frames_in(&std::fs::read(out.join("cut.recovered.mcap")).unwrap());
+    assert!(
+        readable > 0 && readable < frames,
+        "{readable} of {frames} frames before the cut"
+    );
+    let cut_out = out.join("cut-render");
+    let o = tisph()
+        .args(["render", "--field", "pressure"])
+        .arg(&cut)
+        .arg("--out")
+        .arg(&cut_out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains(&format!("rendered the {readable} frames before the damage")),
+        "{err}"
+    );
+    assert!(
+        err.contains("stops being readable at byte") && err.contains("tisph recover"),
+        "{err}"
+    );
+    assert_eq!(rendered(&cut_out, "pressure").0, readable);
+    assert_eq!(rendered(&cut_out, "pressure").1, readable);
+
+    // An unknown field is a usage error naming the fields.
+    let o = tisph()
+        .args(["render", "--field", "temperature"])
+        .arg(&cut)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("temperature") && err.contains("speed, pressure and vorticity"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// Runs fish_single coarsely in one process to `end` into `out`; returns its summary.
+fn fish_run(out: &std::path::Path, end: f64) -> serde_json::Value {
+    let status = tisph()
+        .args(["run", "fish_single", "--quiet", "--standalone"])
+        .args(["--set", "resolution.dx=0.05", "--set"])
+        .arg(format!("time.end={end}"))
+        .args(["--set", "output.png=false", "--set", "output.frames=3"])
+        .arg("--out")
+        .arg(out)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    summary(out)
+}
+
+fn summary(out: &std::path::Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(out.join("summary.json")).unwrap();
+    serde_json::from_str(&text).unwrap()
+}
+
+#[test]
+fn replay_fluid_re_simulates_the_recorded_run_bit_for_bit() {
+    let dir = temp_dir("replay-fluid");
+    let original = fish_run(&dir.join("original"), 0.1);
+    let log = dir.join("original/run.mcap");
+    let o = tisph()
+        .args(["replay", "--fluid", "--quiet", "--out"])
+        .arg(dir.join("replay"))
+        .arg(&log)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    let replayed = summary(&dir.join("replay"));
+    assert_eq!(replayed["coupling"]["mode"], "replay");
+    assert_eq!(replayed["steps"], original["steps"]);
+    assert_eq!(replayed["final_state_hash"], original["final_state_hash"]);
+    assert!(err.contains("bit-identical to the recording's"), "{err}");
+
+    // A scene setting changed: the replay stops at the first differing request.
+    let o = tisph()
+        .args([
+            "replay",
+            "--fluid",
+            "--quiet",
+            "--set",
+            "solver.cfl=0.2",
+            "--out",
+        ])
+        .arg(dir.join("changed"))
+        .arg(&log)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let status = summary(&dir.join("changed"))["status"].to_string();
+    assert!(
+        status.contains("diverged from the recording at step 1"),
+        "{status}"
+    );
+
+    // Another scene than the log's: refused before anything runs.
+    let o = tisph()
+        .args(["replay", "--fluid", "--config", "cavity_re100"])
+        .arg(&log)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("records scene \"fish_single\""), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn replay_of_a_truncated_log_says_where_it_stopped() {
+    let dir = temp_dir("replay-cut");
+    // Long enough for the log to have a few chunks, the last of them cut.
+    let original = fish_run(&dir.join("original"), 0.3);
+    let log = std::fs::read(dir.join("original/run.mcap")).unwrap();
+    let cut = dir.join("cut.mcap");
+    std::fs::write(&cut, &log[..log.len() * 6 / 10]).unwrap();
+    let o = tisph()
+        .args(["replay", "--fluid", "--quiet", "--out"])
+        .arg(dir.join("replay"))
+        .arg(&cut)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("is truncated"), "{err}");
+    let replayed = summary(&dir.join("replay"));
+    let status = replayed["status"].to_string();
+    assert!(status.contains("which the log does not hold"), "{status}");
+    assert!(status.contains("the log is cut at byte"), "{status}");
+    assert!(replayed["steps"].as_u64().unwrap() < original["steps"].as_u64().unwrap());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn replay_refuses_a_log_of_another_protocol_version() {
+    let dir = temp_dir("replay-version");
+    fish_run(&dir.join("original"), 0.05);
+    let bytes = std::fs::read(dir.join("original/run.mcap")).unwrap();
+    // The same messages under metadata that says protocol version 99.
+    let other = dir.join("v99.mcap");
+    let mut writer = mcap::Writer::new(std::io::BufWriter::new(
+        std::fs::File::create(&other).unwrap(),
+    ))
+    .unwrap();
+    let metadata = mcap::records::Metadata {
+        name: "tisph".into(),
+        metadata: [("run_id", "r"), ("protocol_version", "99")]
+            .into_iter()
+            .map(|(k, v)| (k.to_string(), v.to_string()))
+            .collect(),
+    };
+    writer.write_metadata(&metadata).unwrap();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        writer.write(&m.unwrap()).unwrap();
+    }
+    writer.finish().unwrap();
+    drop(writer);
+    for args in [&["replay", "--fluid"][..], &["replay", "--speed", "0"][..]] {
+        let o = tisph().args(args).arg(&other).output().unwrap();
+        assert_eq!(o.status.code(), Some(2));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("protocol version 99"), "{err}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
 }

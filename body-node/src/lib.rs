@@ -30,6 +30,7 @@
 //! ```
 
 mod body;
+mod control;
 mod data;
 mod error;
 mod free;
@@ -42,6 +43,7 @@ mod scene;
 mod section;
 
 pub use body::{Body, BodyState, SurfaceSamples};
+pub use control::{CommandCounts, CommandRejection, Controls};
 pub use data::{NACA_THICKNESS_FILE, SWIMMER_KINEMATICS_FILE};
 pub use error::{BodyError, DataError};
 pub use free::{FluidAround, ForceLag};

@@ -36,6 +36,11 @@ impl SceneBodies {
         &self.bodies
     }
 
+    /// The bodies, to change their gaits ([`crate::Controls::apply`]).
+    pub fn bodies_mut(&mut self) -> &mut [Body] {
+        &mut self.bodies
+    }
+
     /// The states of every body at the request's `next_time`, under run id
     /// `run`: each free swimmer first advances from the request's time with
     /// the force the request carries for it. An error names a free swimmer

@@ -6,6 +6,7 @@
 pub mod bodies;
 pub mod fem;
 pub mod fem_internal;
+pub mod frames;
 pub mod kernel;
 pub mod link;
 pub mod mls;
@@ -18,6 +19,7 @@ pub mod particles;
 pub mod pressure_fem;
 pub mod pressure_sph;
 pub mod projection;
+pub mod replay;
 pub mod run;
 pub mod sampling;
 pub mod scene;

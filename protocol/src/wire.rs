@@ -17,6 +17,7 @@
 //! A decoder rejects a payload of the wrong kind, another protocol version or
 //! a malformed body with a [`DecodeError`] that says which; it never panics.
 
+use crate::bodies::UndulationChange;
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -196,11 +197,58 @@ pub struct Diagnostics {
     pub status: String,
 }
 
+/// Controller → a body node: change the gait of one of its undulating bodies.
+///
+/// The body node applies it from the time of the last state it has sent (the
+/// states already sent stay as they were) and says so on stderr; a command that
+/// is malformed, of another run, for a body the node does not move or that does
+/// not undulate, or older than the last one applied to that body is counted and
+/// not used. Each command is a setpoint: sending the same one again is harmless.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BodyCommand {
+    /// The controller's step n: that of the [`Forces`] it reacted to, and their time.
+    pub header: Header,
+    /// Body name, as in the scene.
+    pub body: String,
+    /// New amplitude over the scene's envelope A(x), ≥ 0.
+    pub amplitude_scale: f64,
+    /// New frequency over the scene's 1/T, ≥ 0.
+    pub frequency_scale: f64,
+    /// Seconds (> 0) over which the body moves smoothly to the new amplitude and frequency.
+    pub transition: f64,
+}
+
+impl BodyCommand {
+    /// The change of gait this command asks for.
+    pub fn change(&self) -> UndulationChange {
+        UndulationChange {
+            amplitude_scale: self.amplitude_scale,
+            frequency_scale: self.frequency_scale,
+            transition: self.transition,
+        }
+    }
+}
+
 impl Diagnostics {
     /// True once the run is over, finished or failed: no more messages follow.
     pub fn ends_run(&self) -> bool {
         self.status != STATUS_RUNNING
     }
+}
+
+/// Fluid node, once before step 0: which scene the run is, so that its log
+/// says what it recorded and can be run again (`tisph replay --fluid`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunInfo {
+    /// Step 0, time 0.
+    pub header: Header,
+    /// The scene's name.
+    pub scene: String,
+    /// The scene as the fluid node resolved it (file and `--set` overrides),
+    /// every key, as TOML.
+    pub config: String,
 }
 
 /// A message type of the protocol.
@@ -287,6 +335,13 @@ impl Message for ParticleFrame {
     }
 }
 
+impl Message for RunInfo {
+    const KIND: &'static str = "run_info";
+    fn header(&self) -> &Header {
+        &self.header
+    }
+}
+
 impl Message for Forces {
     const KIND: &'static str = "forces";
     fn header(&self) -> &Header {
@@ -298,6 +353,18 @@ impl Message for Diagnostics {
     const KIND: &'static str = "diagnostics";
     fn header(&self) -> &Header {
         &self.header
+    }
+}
+
+impl Message for BodyCommand {
+    const KIND: &'static str = "body_command";
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn check(&self) -> Result<(), String> {
+        self.change()
+            .validate()
+            .map_err(|e| format!("body `{}`: {e}", self.body))
     }
 }
 
@@ -546,6 +613,11 @@ pub mod keys {
         format!("{PREFIX}/{run}/step/bodies/*")
     }
 
+    /// `tisph/<run>/run_info`: [`super::RunInfo`].
+    pub fn run_info(run: &RunId) -> String {
+        format!("{PREFIX}/{run}/run_info")
+    }
+
     /// `tisph/<run>/frame`: [`super::ParticleFrame`].
     pub fn frame(run: &RunId) -> String {
         format!("{PREFIX}/{run}/frame")
@@ -559,6 +631,11 @@ pub mod keys {
     /// `tisph/<run>/diagnostics`: [`super::Diagnostics`].
     pub fn diagnostics(run: &RunId) -> String {
         format!("{PREFIX}/{run}/diagnostics")
+    }
+
+    /// `tisph/<run>/control/<node>`: [`super::BodyCommand`]s to body node `node`.
+    pub fn control(run: &RunId, node: &NodeName) -> String {
+        format!("{PREFIX}/{run}/control/{node}")
     }
 
     /// `tisph/<run>/alive/<node>`: the liveliness token of a node.
@@ -587,9 +664,11 @@ pub mod keys {
     pub enum Topic {
         StepRequest,
         BodyStates(NodeName),
+        RunInfo,
         Frame,
         Forces,
         Diagnostics,
+        Control(NodeName),
     }
 
     impl Topic {
@@ -598,10 +677,16 @@ pub mod keys {
             let rest = key.strip_prefix(&format!("{PREFIX}/{run}/"))?;
             Some(match rest {
                 "step/request" => Topic::StepRequest,
+                "run_info" => Topic::RunInfo,
                 "frame" => Topic::Frame,
                 "forces" => Topic::Forces,
                 "diagnostics" => Topic::Diagnostics,
-                _ => Topic::BodyStates(KeyName::new(rest.strip_prefix("step/bodies/")?).ok()?),
+                _ => match rest.strip_prefix("control/") {
+                    Some(node) => Topic::Control(KeyName::new(node).ok()?),
+                    None => {
+                        Topic::BodyStates(KeyName::new(rest.strip_prefix("step/bodies/")?).ok()?)
+                    }
+                },
             })
         }
 
@@ -610,9 +695,11 @@ pub mod keys {
             match self {
                 Topic::StepRequest => step_request(run),
                 Topic::BodyStates(node) => body_states(run, node),
+                Topic::RunInfo => run_info(run),
                 Topic::Frame => frame(run),
                 Topic::Forces => forces(run),
                 Topic::Diagnostics => diagnostics(run),
+                Topic::Control(node) => control(run, node),
             }
         }
     }
@@ -779,6 +866,12 @@ mod tests {
             next_time: 0.07 + 0.01,
             forces: vec![force.clone()],
         };
+        let info = RunInfo {
+            header: Header::new(&run(), 0, 0.0),
+            scene: "fish".into(),
+            config: "scene = \"fish\"\n".into(),
+        };
+        assert_eq!(decode::<RunInfo>(&encode(&info)).unwrap(), info);
         let back: StepRequest = decode(&encode(&request)).unwrap();
         assert_eq!(encode(&back), encode(&request));
         assert_eq!(back.forces[0].power.to_bits(), f64::NAN.to_bits());
@@ -858,6 +951,94 @@ mod tests {
             let e = decode::<ParticleFrame>(&bytes[..cut]).unwrap_err();
             assert!(matches!(e, DecodeError::Malformed { .. }), "{e}");
         }
+    }
+
+    fn command() -> BodyCommand {
+        BodyCommand {
+            header: Header::new(&run(), 12, 0.25),
+            body: "fish".into(),
+            amplitude_scale: 0.8,
+            frequency_scale: 1.25,
+            transition: 0.5,
+        }
+    }
+
+    #[test]
+    fn a_body_command_round_trips_and_out_of_range_values_are_malformed() {
+        let c = command();
+        assert_eq!(decode::<BodyCommand>(&encode(&c)).unwrap(), c);
+        for (field, value, reason) in [
+            (
+                "amplitude_scale",
+                -0.1,
+                "amplitude_scale: must be a finite number ≥ 0, got -0.1",
+            ),
+            (
+                "amplitude_scale",
+                f64::NAN,
+                "amplitude_scale: must be a finite number ≥ 0, got NaN",
+            ),
+            (
+                "frequency_scale",
+                f64::INFINITY,
+                "frequency_scale: must be a finite number ≥ 0, got inf",
+            ),
+            (
+                "transition",
+                0.0,
+                "transition: must be a finite number > 0, got 0",
+            ),
+        ] {
+            let mut bad = command();
+            match field {
+                "amplitude_scale" => bad.amplitude_scale = value,
+                "frequency_scale" => bad.frequency_scale = value,
+                _ => bad.transition = value,
+            }
+            let e = decode::<BodyCommand>(&encode(&bad)).unwrap_err();
+            assert_eq!(
+                e,
+                DecodeError::Malformed {
+                    expected: "body_command",
+                    reason: format!("body `fish`: {reason}"),
+                }
+            );
+        }
+        // A command without its transition, as a hand-written controller might send it.
+        #[derive(Serialize)]
+        struct NoTransition {
+            header: Header,
+            body: String,
+            amplitude_scale: f64,
+            frequency_scale: f64,
+        }
+        let mut payload = Vec::new();
+        ciborium::into_writer(
+            &EnvelopeOut {
+                kind: "body_command",
+                message: &NoTransition {
+                    header: c.header.clone(),
+                    body: c.body.clone(),
+                    amplitude_scale: 1.0,
+                    frequency_scale: 1.0,
+                },
+            },
+            &mut payload,
+        )
+        .unwrap();
+        let e = decode::<BodyCommand>(&payload).unwrap_err().to_string();
+        assert!(e.contains("missing field `transition`"), "{e}");
+        assert_eq!(
+            decode::<BodyCommand>(&encode(&Forces {
+                header: c.header.clone(),
+                forces: vec![],
+            }))
+            .unwrap_err(),
+            DecodeError::WrongKind {
+                expected: "body_command",
+                found: "forces".into()
+            }
+        );
     }
 
     #[test]
@@ -995,16 +1176,20 @@ mod tests {
         assert_eq!(keys::all_body_states(&r), "tisph/r1/step/bodies/*");
         assert_eq!(keys::all_liveliness(&r), "tisph/r1/alive/*");
         assert_eq!(keys::frame(&r), "tisph/r1/frame");
+        assert_eq!(keys::run_info(&r), "tisph/r1/run_info");
         assert_eq!(keys::forces(&r), "tisph/r1/forces");
         assert_eq!(keys::diagnostics(&r), "tisph/r1/diagnostics");
         assert_eq!(keys::liveliness(&r, &fish), "tisph/r1/alive/fish-0");
+        assert_eq!(keys::control(&r, &fish), "tisph/r1/control/fish-0");
         assert_eq!(keys::all(&r), "tisph/r1/**");
         for topic in [
             keys::Topic::StepRequest,
             keys::Topic::BodyStates(fish.clone()),
+            keys::Topic::RunInfo,
             keys::Topic::Frame,
             keys::Topic::Forces,
             keys::Topic::Diagnostics,
+            keys::Topic::Control(fish.clone()),
         ] {
             assert_eq!(keys::Topic::parse(&r, &topic.key(&r)), Some(topic));
         }
@@ -1012,6 +1197,7 @@ mod tests {
         assert_eq!(keys::Topic::parse(&other, &keys::frame(&r)), None);
         assert_eq!(keys::Topic::parse(&r, "tisph/r1/step/bodies/a/b"), None);
         assert_eq!(keys::Topic::parse(&r, "tisph/r1/unknown"), None);
+        assert_eq!(keys::Topic::parse(&r, "tisph/r1/control/a/b"), None);
         assert_eq!(
             keys::liveliness_node(&r, &keys::liveliness(&r, &fish)),
             Some(fish)

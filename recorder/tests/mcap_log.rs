@@ -6,9 +6,9 @@ mod common;
 
 use common::{FRAME_EVERY, STEPS, Step, body_node, run, steps};
 use protocol::wire::{
-    self, BodyStates, Forces, Header, Message, ParticleFrame, RunId, StepRequest, keys,
+    self, BodyCommand, BodyStates, Forces, Header, Message, ParticleFrame, RunId, StepRequest, keys,
 };
-use recorder::{INVALID_TOPIC, McapRecorder, Recorded, RecorderOptions, recover};
+use recorder::{INVALID_TOPIC, McapRecorder, Received, Recorded, RecorderOptions, recover};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -328,6 +328,63 @@ fn rejected_payloads_are_recorded_as_received_with_the_reason() {
 }
 
 #[test]
+fn a_controllers_commands_are_recorded_on_their_own_channel() {
+    let dir = temp_dir("control");
+    let path = dir.join("run.mcap");
+    let r = run();
+    let command = BodyCommand {
+        header: Header::new(&r, 40, 0.4),
+        body: "fish".into(),
+        amplitude_scale: 0.75,
+        frequency_scale: 1.0,
+        transition: 0.5,
+    };
+    let mut negative = command.clone();
+    negative.frequency_scale = -1.0;
+    let key = keys::control(&r, &body_node());
+    let mut recorder = McapRecorder::create(&path, &r, &RecorderOptions::default()).unwrap();
+    let recorded = recorder
+        .record_raw(&key, &wire::encode(&command), log_time(1))
+        .unwrap();
+    assert_eq!(
+        recorded,
+        Recorded::Message(Received::Command(body_node(), command.clone()))
+    );
+    match recorder
+        .record_raw(&key, &wire::encode(&negative), log_time(2))
+        .unwrap()
+    {
+        Recorded::Invalid { error, .. } => {
+            assert!(
+                error.contains("frequency_scale: must be a finite number ≥ 0"),
+                "{error}"
+            )
+        }
+        other => panic!("accepted: {other:?}"),
+    }
+    recorder.finish().unwrap();
+    let log = read_log(&path);
+    let commands: Vec<&Logged> = log.iter().filter(|m| m.topic == key).collect();
+    assert_eq!(commands.len(), 1);
+    let m = commands[0];
+    assert_eq!(
+        (
+            m.schema.as_str(),
+            m.encoding.as_str(),
+            m.sequence,
+            m.publish_time
+        ),
+        ("tisph.BodyCommand", "json", 40, 400_000_000)
+    );
+    let json: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+    assert_eq!(json["body"], "fish");
+    assert_eq!(json["amplitude_scale"], 0.75);
+    assert_eq!(json["transition"], 0.5);
+    assert_eq!(log.iter().filter(|m| m.topic == INVALID_TOPIC).count(), 1);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn typed_messages_of_another_run_are_refused() {
     let dir = temp_dir("wrong-run");
     let mut recorder =
@@ -431,6 +488,75 @@ fn a_log_cut_inside_a_chunk_keeps_every_chunk_before_the_cut() {
     assert!(damage.reason.contains("cut off"), "{report}");
     assert_eq!(report.messages, messages_before[cut_chunk]);
     assert_eq!(read_log(&fixed).len() as u64, report.messages);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The frames and body states `recorder::read_log` decodes from a log, by step.
+fn frames_and_states(path: &Path) -> (Vec<ParticleFrame>, Vec<BodyStates>, recorder::RecordedLog) {
+    let log = recorder::read_log(path).unwrap();
+    let run = log.run_id().unwrap();
+    let (mut frames, mut states) = (Vec::new(), Vec::new());
+    for m in &log.messages {
+        if let Some(frame) = m.particle_frame(&run) {
+            frames.push(frame.unwrap());
+        }
+        if m.is_body_states() {
+            states.push(wire::decode(&m.data).unwrap());
+        }
+    }
+    (frames, states, log)
+}
+
+#[test]
+fn read_log_gives_back_every_frame_and_stops_where_a_log_is_cut() {
+    let dir = temp_dir("read");
+    let path = dir.join("run.mcap");
+    record_typed(&path, &small_chunks()).finish().unwrap();
+    let (frames, states, report) = frames_and_states(&path);
+    let recorded: Vec<Step> = steps();
+    let expected: Vec<&ParticleFrame> = recorded.iter().filter_map(|s| s.frame.as_ref()).collect();
+    assert_eq!(frames.len(), expected.len());
+    for (back, frame) in frames.iter().zip(&expected) {
+        assert_eq!(back.header.step, frame.header.step);
+        assert_eq!(back.header.run_id, "r1");
+        assert!((back.header.time - frame.header.time).abs() < 1e-9);
+        assert_eq!(bits(&back.positions), bits(&frame.positions));
+        assert_eq!(bits(&back.velocities), bits(&frame.velocities));
+        assert_eq!(back.kind, frame.kind);
+    }
+    assert_eq!(states.len() as u64, STEPS);
+    assert_eq!(states[3], recorded[3].states);
+    assert_eq!(report.damage, None);
+    assert_eq!(
+        report.messages.len() as u64,
+        expected_counts().values().sum::<u64>()
+    );
+
+    // A writer that died: every message, and the end named.
+    let died = dir.join("died.mcap");
+    record_and_die(&died);
+    let (frames, _, report) = frames_and_states(&died);
+    assert_eq!(frames.len(), expected.len());
+    let damage = report.damage.expect("the file was not finished");
+    assert!(damage.reason.contains("before finish()"), "{damage:?}");
+    // The same cut in the middle: what comes before the cut, and where it stopped.
+    let bytes = std::fs::read(&died).unwrap();
+    let cut = dir.join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let (frames, _, report) = frames_and_states(&cut);
+    let damage = report.damage.expect("a cut log is damaged");
+    assert!(damage.offset <= bytes.len() as u64 / 2, "{damage:?}");
+    assert!(
+        !frames.is_empty() && frames.len() < expected.len(),
+        "{} frames",
+        frames.len()
+    );
+    assert!(
+        recorder::read_log(&dir.join("missing.mcap"))
+            .unwrap_err()
+            .to_string()
+            .contains("missing.mcap")
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
