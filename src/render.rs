@@ -473,6 +473,7 @@ mod tests {
                 surface_weights: vec![1.0; 3],
                 surface_velocities: vec![[0.0, 0.0]; 3],
                 volumes: vec![1.0],
+                rigid: None,
             }],
         };
         let frame = |step: u64| ParticleFrame {

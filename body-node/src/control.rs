@@ -169,12 +169,14 @@ mod tests {
                 phase: 0.0,
                 ramp_periods: 1.0,
             }),
+            swimming: None,
         };
         let post = BodyConfig {
             name: "post".into(),
             shape: Shape::Cylinder { radius: 0.2 },
             position: [3.0, 1.0],
             motion: Motion::Fixed,
+            swimming: None,
         };
         [eel, post]
             .iter()
