@@ -18,7 +18,6 @@ fluid node's liveliness token disappears, or after --timeout seconds without
 a request (exit 1).
 """
 
-import argparse
 import math
 import sys
 
@@ -55,10 +54,7 @@ def circle(radius, dx):
 
 
 def main():
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--run-id", required=True)
-    p.add_argument("--connect", default="tcp/127.0.0.1:7449", help="the fluid node's endpoint")
-    p.add_argument("--name", default="controller", help="node name (liveliness, key)")
+    p = tisph_bus.arguments(__doc__, "node name (liveliness, key)")
     p.add_argument("--body", default="cylinder", help="body name, as in the scene")
     p.add_argument("--dx", type=float, required=True, help="the scene's particle spacing")
     p.add_argument("--centre", type=float, nargs=2, default=[3.0, 4.0])

@@ -10,6 +10,7 @@ run's messages decoded and checked as the README's wire protocol says.
 Needs `pip install eclipse-zenoh cbor2`.
 """
 
+import argparse
 import queue
 import sys
 
@@ -17,6 +18,16 @@ import cbor2
 import zenoh
 
 PROTOCOL_VERSION = 1
+
+
+def arguments(doc, name_help):
+    """An argument parser described by the first line of `doc`, with the
+    options every example takes: --run-id, --connect and --name."""
+    p = argparse.ArgumentParser(description=doc.split("\n")[0])
+    p.add_argument("--run-id", required=True)
+    p.add_argument("--connect", default="tcp/127.0.0.1:7449", help="the fluid node's endpoint")
+    p.add_argument("--name", default="controller", help=name_help)
+    return p
 
 
 class End(Exception):

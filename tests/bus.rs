@@ -45,9 +45,14 @@ fn bus_file(dir: &Path) -> (PathBuf, String) {
 
 /// `tisph node <kind> <args>` with piped stdout and stderr.
 fn node(kind: &str, args: &[&str]) -> Child {
-    tisph()
-        .args(["node", kind])
-        .args(args)
+    let mut c = tisph();
+    c.args(["node", kind]).args(args);
+    spawn_piped(c)
+}
+
+/// Starts `command` with no stdin and piped stdout and stderr.
+fn spawn_piped(mut command: Command) -> Child {
+    command
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -66,6 +71,18 @@ fn fish_nodes(
     sets: &[&str],
 ) -> (Child, Child, Child) {
     let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/fish_single.toml");
+    scene_nodes(scene, run, out, bus, body_waits_for, sets)
+}
+
+/// [`fish_nodes`] of the scene file `scene`.
+fn scene_nodes(
+    scene: &str,
+    run: &str,
+    out: &str,
+    bus: &str,
+    body_waits_for: &[&str],
+    sets: &[&str],
+) -> (Child, Child, Child) {
     let recorder = node(
         "recorder",
         &["--run-id", run, "--out", out, "--bus-config", bus],
@@ -581,6 +598,45 @@ fn python_with_zenoh() -> Option<String> {
     }
 }
 
+/// `examples/gait_controller.py` of run `run` at `endpoint` with `args`
+/// (a 60 s timeout), its output piped.
+fn gait_controller(python: &str, run: &str, endpoint: &str, args: &[&str]) -> Child {
+    let mut c = Command::new(python);
+    c.arg(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/examples/gait_controller.py"
+    ))
+    .args(["--run-id", run, "--connect", endpoint, "--timeout", "60"])
+    .args(args);
+    spawn_piped(c)
+}
+
+/// Waits for a controller that should stop by itself saying `stopped`, then
+/// for the fluid node (and its progress `reader`), the body node and the
+/// recorder, each to succeed; returns what the controller printed and the
+/// body node's stderr.
+fn finish_controlled_run(
+    controller: Child,
+    (recorder, body, fluid): (&mut Child, &mut Child, &mut Child),
+    reader: std::thread::JoinHandle<()>,
+    stopped: &str,
+) -> (String, String) {
+    let controller = controller.wait_with_output().unwrap();
+    let said = String::from_utf8_lossy(&controller.stdout).to_string();
+    assert!(
+        controller.status.success(),
+        "controller: {said}\n{}",
+        String::from_utf8_lossy(&controller.stderr)
+    );
+    assert!(said.contains(stopped), "{said}");
+    let status = wait_within(fluid, Duration::from_secs(120), "the fluid node");
+    assert!(status.success(), "{}", stderr_of(fluid));
+    reader.join().unwrap();
+    assert!(wait_within(body, Duration::from_secs(30), "the body node").success());
+    assert!(wait_within(recorder, Duration::from_secs(30), "the recorder").success());
+    (said, stderr_of(body))
+}
+
 /// A zenoh session of the test's own, connected to `endpoint`.
 fn test_session(endpoint: &str) -> protocol::zenoh::Session {
     let mut config = protocol::zenoh::Config::default();
@@ -691,21 +747,15 @@ fn a_python_controller_changes_the_fishs_amplitude_and_the_log_shows_it() {
     // A thrust far above what the ramping fish gives: the amplitude goes up,
     // updated every 0.1 s, each command taking effect over 0.05 s; the
     // controller stops by itself after 250 steps (t ≈ 0.35).
-    let controller = Command::new(&python)
-        .arg(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/examples/thrust_controller.py"
-        ))
-        .args(["--run-id", "ctl", "--connect", &endpoint, "--target", "1.0"])
-        .args([
-            "--period", "0.1", "--start", "0.1", "--ki", "0.2", "--kp", "0",
-        ])
-        .args(["--steps", "250", "--timeout", "60"])
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let controller = gait_controller(
+        &python,
+        "ctl",
+        &endpoint,
+        &[
+            "--target", "1.0", "--period", "0.1", "--start", "0.1", "--ki", "0.2", "--kp", "0",
+            "--steps", "250",
+        ],
+    );
     let reader = wait_for_steps(fluid.stdout.take().unwrap(), 5);
     // Two bad commands: not CBOR, and a body the node does not move; sent
     // once the test's session sees the tokens (declared after the
@@ -728,20 +778,12 @@ fn a_python_controller_changes_the_fishs_amplitude_and_the_log_shows_it() {
     for payload in [b"not cbor".to_vec(), protocol::wire::encode(&shark)] {
         publisher.put(payload).wait().unwrap();
     }
-    let controller = controller.wait_with_output().unwrap();
-    let said = String::from_utf8_lossy(&controller.stdout).to_string();
-    assert!(
-        controller.status.success(),
-        "controller: {said}\n{}",
-        String::from_utf8_lossy(&controller.stderr)
+    let (_, body_said) = finish_controlled_run(
+        controller,
+        (&mut recorder, &mut body, &mut fluid),
+        reader,
+        "stopped after 250 force messages",
     );
-    assert!(said.contains("stopped after 250 force messages"), "{said}");
-    let status = wait_within(&mut fluid, Duration::from_secs(120), "the fluid node");
-    assert!(status.success(), "{}", stderr_of(&mut fluid));
-    reader.join().unwrap();
-    assert!(wait_within(&mut body, Duration::from_secs(30), "the body node").success());
-    assert!(wait_within(&mut recorder, Duration::from_secs(30), "the recorder").success());
-    let body_said = stderr_of(&mut body);
 
     // Recorded: the controller's three commands and the unknown body's, as JSON.
     let log = read_log(&dir.join("run.mcap"));
@@ -798,5 +840,74 @@ fn a_python_controller_changes_the_fishs_amplitude_and_the_log_shows_it() {
     let scale = product / square;
     println!("tail amplitude over the uncontrolled one: {scale}, last command {last_scale}");
     assert!((scale - last_scale).abs() < 1e-9, "{scale} vs {last_scale}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_python_controller_holds_a_free_swimmers_speed_from_its_body_states() {
+    let Some(python) = python_with_zenoh() else {
+        return;
+    };
+    let dir = temp_dir("speed");
+    let (bus_path, endpoint) = bus_file(&dir);
+    let (bus, out) = (bus_path.to_str().unwrap(), dir.to_str().unwrap());
+    let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/fish_free_swim.toml");
+    let sets = [
+        "--set",
+        "resolution.dx=0.05",
+        "--set",
+        "domain.size=[5.0, 2.0]",
+        "--set",
+        "bodies.0.position=[3.5, 1.0]",
+        "--set",
+        "time.end=2.0",
+        "--set",
+        "output.png=false",
+    ];
+    let (mut recorder, mut body, mut fluid) =
+        scene_nodes(scene, "speed", out, bus, &["controller"], &sets);
+    // A speed far above what the eel reaches from rest (|U| < 0.2 V in its
+    // first second): the amplitude goes up at every update (every 0.25 s from
+    // t = 0.25); it stops after 60 states (about 33 a second at this dx).
+    let controller = gait_controller(
+        &python,
+        "speed",
+        &endpoint,
+        &[
+            "--hold", "speed", "--body", "eel", "--target", "1.0", "--period", "0.25", "--start",
+            "0.25", "--ki", "0.1", "--kp", "0", "--steps", "60",
+        ],
+    );
+    let reader = wait_for_steps(fluid.stdout.take().unwrap(), 1);
+    let (said, body_said) = finish_controlled_run(
+        controller,
+        (&mut recorder, &mut body, &mut fluid),
+        reader,
+        "stopped after 60 body state messages",
+    );
+
+    // Every command the controller printed was recorded and applied, each
+    // with a larger amplitude than the one before (the eel is slower than 1 V).
+    let log = read_log(&dir.join("run.mcap"));
+    let scales: Vec<f64> = log
+        .iter()
+        .filter(|(topic, _)| topic == "tisph/speed/control/bodies")
+        .map(|(_, data)| {
+            let c: serde_json::Value = serde_json::from_slice(data).unwrap();
+            assert_eq!(c["body"], "eel");
+            c["amplitude_scale"].as_f64().unwrap()
+        })
+        .collect();
+    let sent = said.matches("controller: t = ").count();
+    println!("{said}amplitude scales recorded: {scales:?}");
+    assert!(sent >= 2, "{said}");
+    assert_eq!(scales.len(), sent, "{said}");
+    assert!(scales.windows(2).all(|w| w[1] > w[0]), "{scales:?}");
+    assert!(scales[0] > 1.0, "{scales:?}");
+    assert_eq!(
+        body_said.matches("body `eel`: amplitude × ").count(),
+        sent,
+        "{body_said}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -57,8 +57,8 @@ fn free_swimmer_accelerates_from_rest_against_its_travelling_wave() {
         s.t_end, eel.end.position[0], eel.end.velocity, eel.speed_over_wave_speed, eel.max_speed
     );
     // The wave runs head → tail (+x): the eel swims towards −x, and it moves
-    // at a sizeable fraction of the wave speed (0.40 V over the third period,
-    // 0.64 L from the start, measured at this dx).
+    // at a sizeable fraction of the wave speed (0.38 V over the third period,
+    // 0.63 L from the start, measured at this dx).
     assert!(eel.end.velocity[0] < 0.0, "{:?}", eel.end);
     assert!(start - eel.end.position[0] > 0.3, "{start} → {:?}", eel.end);
     let v = eel.wave_speed;
@@ -73,7 +73,7 @@ fn added_mass_update_keeps_a_light_eel_stable_where_the_explicit_update_blows_up
     // ρ_b/ρ = 0.03: the eel's mass is a quarter of the ellipse's surge added
     // mass ρ π b² (b = 0.06). Measured at this dx: the plain explicit update
     // blows up at step 13 (t = 0.072); with the added mass the eel reaches
-    // t = 1 at |U| < V.
+    // t = 0.5 with |U| ≤ 0.90 V.
     let light = ["bodies.0.density_ratio=0.03"];
     let (explicit, out) = swim("explicit", 0.5, &[light[0], "bodies.0.added_mass=0"]);
     let _ = std::fs::remove_dir_all(&out);
