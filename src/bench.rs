@@ -520,6 +520,11 @@ fn stability(quick: bool, out: &std::path::Path) -> Result<ExitCode> {
     } else {
         [("cavity", 0.02, 20.0), ("fish_single", 0.02, 3.0)]
     };
+    // The shifting coefficient of the projection schemes on the fish:
+    // fish_single's A = 2 is its wcsph setting; with it isph-fem+shift blows
+    // up at t = 0.56–0.80 for Re ≥ 1000 at dx = 0.02 (measured), with A = 6
+    // (fish_free_swim's) it reaches t = 3 up to Re = 2500.
+    const FISH_PROJECTION_SHIFTING: f64 = 6.0;
     let mut csv = String::from("scheme,scene,re,dx,t_end,status,t_fail,penetrations,disorder\n");
     let mut rows: Vec<String> = Vec::new();
     let mut columns: Vec<String> = Vec::new();
@@ -544,17 +549,20 @@ fn stability(quick: bool, out: &std::path::Path) -> Result<ExitCode> {
                     scene
                 };
                 let path = crate::configs_dir().join(format!("{scene}.toml"));
-                let config = SceneConfig::load(
-                    &path,
-                    &[
-                        format!("solver.scheme=\"{scheme}\""),
-                        format!("solver.shifting={shifting}"),
-                        format!("fluid.reynolds={re}"),
-                        format!("resolution.dx={dx}"),
-                        format!("time.end={end}"),
-                        "output.png=false".to_string(),
-                    ],
-                )?;
+                let mut overrides = vec![
+                    format!("solver.scheme=\"{scheme}\""),
+                    format!("solver.shifting={shifting}"),
+                    format!("fluid.reynolds={re}"),
+                    format!("resolution.dx={dx}"),
+                    format!("time.end={end}"),
+                    "output.png=false".to_string(),
+                ];
+                if scene == "fish_single" && scheme != "wcsph" {
+                    overrides.push(format!(
+                        "solver.shifting_coefficient={FISH_PROJECTION_SHIFTING}"
+                    ));
+                }
+                let config = SceneConfig::load(&path, &overrides)?;
                 let dir = out.join(format!("{label}_{scene}_re{re}"));
                 let s = crate::run_in_process(config, &dir)?.summary;
                 let (status, t_fail, colour) = if s.status.starts_with("blow-up") {
@@ -595,7 +603,7 @@ fn stability(quick: bool, out: &std::path::Path) -> Result<ExitCode> {
     write_cell_grid(
         &out.join("stability.png"),
         &format!(
-            "Stability map: cavity to t = {}, fish to t = {} (disordered: RMS(C − 1) > {DISORDER_LIMIT})",
+            "Stability map: cavity to t = {}, fish to t = {}, projections on the fish shifting with A = {FISH_PROJECTION_SHIFTING} (disordered: RMS(C − 1) > {DISORDER_LIMIT})",
             cases[0].2, cases[1].2
         ),
         &rows,
