@@ -43,6 +43,14 @@ fn bus_file(dir: &Path) -> (PathBuf, String) {
     (path, endpoint)
 }
 
+/// A CBOR message with its run id cleared, re-encoded: what two runs of
+/// different ids must agree on.
+fn without_run_id<M: protocol::wire::Message>(payload: &[u8]) -> Vec<u8> {
+    let mut m: M = protocol::wire::decode(payload).unwrap();
+    m.header_mut().run_id.clear();
+    protocol::wire::encode(&m)
+}
+
 /// `tisph node <kind> <args>` with piped stdout and stderr.
 fn node(kind: &str, args: &[&str]) -> Child {
     let mut c = tisph();
@@ -379,26 +387,20 @@ fn a_replayed_log_reaches_a_recorder_as_a_live_run_under_a_new_run_id() {
         if topic.ends_with("/frame") {
             assert_eq!(x, y, "frames carry no run id: the same bytes");
         } else if topic.contains("/step/request") {
-            let decode = |p: &[u8]| {
-                let mut m: protocol::wire::StepRequest = protocol::wire::decode(p).unwrap();
-                m.header.run_id.clear();
-                protocol::wire::encode(&m)
-            };
-            assert_eq!(decode(x), decode(y));
+            assert_eq!(
+                without_run_id::<protocol::wire::StepRequest>(x),
+                without_run_id::<protocol::wire::StepRequest>(y)
+            );
         } else if topic.contains("/step/bodies/") {
-            let decode = |p: &[u8]| {
-                let mut m: protocol::wire::BodyStates = protocol::wire::decode(p).unwrap();
-                m.header.run_id.clear();
-                protocol::wire::encode(&m)
-            };
-            assert_eq!(decode(x), decode(y));
+            assert_eq!(
+                without_run_id::<protocol::wire::BodyStates>(x),
+                without_run_id::<protocol::wire::BodyStates>(y)
+            );
         } else if topic.ends_with("/run_info") {
-            let decode = |p: &[u8]| {
-                let mut m: protocol::wire::RunInfo = protocol::wire::decode(p).unwrap();
-                m.header.run_id.clear();
-                m
-            };
-            assert_eq!(decode(x), decode(y));
+            assert_eq!(
+                without_run_id::<protocol::wire::RunInfo>(x),
+                without_run_id::<protocol::wire::RunInfo>(y)
+            );
         } else {
             let json = |p: &[u8]| {
                 let mut v: serde_json::Value = serde_json::from_slice(p).unwrap();

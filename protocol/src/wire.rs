@@ -259,6 +259,9 @@ pub trait Message: Serialize + DeserializeOwned {
     /// The message's header.
     fn header(&self) -> &Header;
 
+    /// The message's header, to change (a replay under another run id).
+    fn header_mut(&mut self) -> &mut Header;
+
     /// Checks what the types cannot: arrays that must have equal lengths, value ranges.
     fn check(&self) -> Result<(), String> {
         Ok(())
@@ -270,12 +273,18 @@ impl Message for StepRequest {
     fn header(&self) -> &Header {
         &self.header
     }
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
+    }
 }
 
 impl Message for BodyStates {
     const KIND: &'static str = "body_states";
     fn header(&self) -> &Header {
         &self.header
+    }
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
     }
     fn check(&self) -> Result<(), String> {
         for b in &self.bodies {
@@ -314,6 +323,9 @@ impl Message for ParticleFrame {
     fn header(&self) -> &Header {
         &self.header
     }
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
+    }
     fn check(&self) -> Result<(), String> {
         let n = self.positions.len();
         for (field, len) in [
@@ -340,12 +352,18 @@ impl Message for RunInfo {
     fn header(&self) -> &Header {
         &self.header
     }
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
+    }
 }
 
 impl Message for Forces {
     const KIND: &'static str = "forces";
     fn header(&self) -> &Header {
         &self.header
+    }
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
     }
 }
 
@@ -354,12 +372,18 @@ impl Message for Diagnostics {
     fn header(&self) -> &Header {
         &self.header
     }
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
+    }
 }
 
 impl Message for BodyCommand {
     const KIND: &'static str = "body_command";
     fn header(&self) -> &Header {
         &self.header
+    }
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
     }
     fn check(&self) -> Result<(), String> {
         self.change()

@@ -83,48 +83,48 @@ impl LogMessage {
         let text = |e: wire::DecodeError| unreadable(e.to_string());
         let same_run = log_run == run;
         let payload = match &topic {
-            keys::Topic::StepRequest if same_run => self.data.clone(),
-            keys::Topic::StepRequest => {
-                let mut m: wire::StepRequest = wire::decode(&self.data).map_err(text)?;
-                m.header.run_id = run.to_string();
-                wire::encode(&m)
+            // Recorded as sent (CBOR): the same bytes under the same run id.
+            keys::Topic::StepRequest | keys::Topic::BodyStates(_) | keys::Topic::RunInfo
+                if same_run =>
+            {
+                self.data.clone()
             }
-            keys::Topic::BodyStates(_) if same_run => self.data.clone(),
-            keys::Topic::BodyStates(_) => {
-                let mut m: wire::BodyStates = wire::decode(&self.data).map_err(text)?;
-                m.header.run_id = run.to_string();
-                wire::encode(&m)
-            }
-            keys::Topic::RunInfo if same_run => self.data.clone(),
+            keys::Topic::StepRequest => renamed(
+                wire::decode::<wire::StepRequest>(&self.data).map_err(text)?,
+                run,
+            ),
+            keys::Topic::BodyStates(_) => renamed(
+                wire::decode::<wire::BodyStates>(&self.data).map_err(text)?,
+                run,
+            ),
             keys::Topic::RunInfo => {
-                let mut m: RunInfo = wire::decode(&self.data).map_err(text)?;
-                m.header.run_id = run.to_string();
-                wire::encode(&m)
+                renamed(wire::decode::<RunInfo>(&self.data).map_err(text)?, run)
             }
-            keys::Topic::Frame => {
-                let mut m = point_cloud_frame(&self.data, log_run, self.sequence)
-                    .map_err(|e| unreadable(e.to_string()))?;
-                m.header.run_id = run.to_string();
-                wire::encode(&m)
-            }
+            keys::Topic::Frame => renamed(
+                point_cloud_frame(&self.data, log_run, self.sequence)
+                    .map_err(|e| unreadable(e.to_string()))?,
+                run,
+            ),
             keys::Topic::Forces => {
-                let mut m: Forces = from_json(&self.data).map_err(unreadable)?;
-                m.header.run_id = run.to_string();
-                wire::encode(&m)
+                renamed(from_json::<Forces>(&self.data).map_err(unreadable)?, run)
             }
-            keys::Topic::Diagnostics => {
-                let mut m: Diagnostics = from_json(&self.data).map_err(unreadable)?;
-                m.header.run_id = run.to_string();
-                wire::encode(&m)
-            }
-            keys::Topic::Control(_) => {
-                let mut m: BodyCommand = from_json(&self.data).map_err(unreadable)?;
-                m.header.run_id = run.to_string();
-                wire::encode(&m)
-            }
+            keys::Topic::Diagnostics => renamed(
+                from_json::<Diagnostics>(&self.data).map_err(unreadable)?,
+                run,
+            ),
+            keys::Topic::Control(_) => renamed(
+                from_json::<BodyCommand>(&self.data).map_err(unreadable)?,
+                run,
+            ),
         };
         Ok(Some((topic.key(run), payload)))
     }
+}
+
+/// `message` under run id `run`, encoded for the bus.
+fn renamed<M: wire::Message>(mut message: M, run: &RunId) -> Vec<u8> {
+    message.header_mut().run_id = run.to_string();
+    wire::encode(&message)
 }
 
 /// A JSON-recorded message, with null (a non-finite number) read as NaN.
