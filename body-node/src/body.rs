@@ -42,8 +42,8 @@ enum Geometry {
 /// Prescribed motion.
 #[derive(Debug, Clone, PartialEq)]
 enum Kinematics {
-    Fixed,
-    Translating { velocity: [f64; 2] },
+    /// Fixed, translating or oscillating: every point moves alike.
+    Rigid(Motion),
     Undulating(Midline),
 }
 
@@ -59,16 +59,14 @@ struct ColumnMotion {
 impl Kinematics {
     fn at(&self, x: f64, t: f64) -> ColumnMotion {
         match self {
-            Kinematics::Fixed => ColumnMotion {
-                offset: [0.0, 0.0],
-                velocity: [0.0, 0.0],
-                shear: 0.0,
-            },
-            Kinematics::Translating { velocity } => ColumnMotion {
-                offset: [velocity[0] * t, velocity[1] * t],
-                velocity: *velocity,
-                shear: 0.0,
-            },
+            Kinematics::Rigid(motion) => {
+                let (offset, velocity) = motion.rigid(t);
+                ColumnMotion {
+                    offset,
+                    velocity,
+                    shear: 0.0,
+                }
+            }
             Kinematics::Undulating(midline) => {
                 let point = midline.undulation_midline(x, t);
                 ColumnMotion {
@@ -83,8 +81,8 @@ impl Kinematics {
     /// The horizontal displacement, the same for every material point.
     fn horizontal_offset(&self, t: f64) -> f64 {
         match self {
-            Kinematics::Translating { velocity } => velocity[0] * t,
-            Kinematics::Fixed | Kinematics::Undulating(_) => 0.0,
+            Kinematics::Rigid(motion) => motion.rigid(t).0[0],
+            Kinematics::Undulating(_) => 0.0,
         }
     }
 }
@@ -173,8 +171,10 @@ impl Body {
             }
         };
         let kinematics = match (config.motion, geometry) {
-            (Motion::Fixed, _) => Kinematics::Fixed,
-            (Motion::Translating { velocity }, _) => Kinematics::Translating { velocity },
+            (
+                motion @ (Motion::Fixed | Motion::Translating { .. } | Motion::Oscillating { .. }),
+                _,
+            ) => Kinematics::Rigid(motion),
             (Motion::Undulating(undulation), Geometry::Slender(profile)) => Kinematics::Undulating(
                 Midline::new(&undulation, profile.length()).map_err(|error| BodyError::Data {
                     body: body(),
@@ -304,7 +304,7 @@ impl Body {
                 midline.change_gait(start, change);
                 Ok(())
             }
-            Kinematics::Fixed | Kinematics::Translating { .. } => Err(error(
+            Kinematics::Rigid(_) => Err(error(
                 "does not undulate, so its gait cannot change".to_string(),
             )),
         }

@@ -61,6 +61,7 @@ fn force(fx: f64, fy: f64, torque: f64) -> BodyForce {
         fy,
         torque,
         power: 0.0,
+        ..BodyForce::default()
     }
 }
 

@@ -165,6 +165,10 @@ fn difference(recorded: &StepRequest, replayed: &StepRequest) -> Option<String> 
             .or_else(|| force("fy", a.fy, b.fy))
             .or_else(|| force("torque", a.torque, b.torque))
             .or_else(|| force("power", a.power, b.power))
+            .or_else(|| force("fx_pressure", a.fx_pressure, b.fx_pressure))
+            .or_else(|| force("fy_pressure", a.fy_pressure, b.fy_pressure))
+            .or_else(|| force("fx_viscous", a.fx_viscous, b.fx_viscous))
+            .or_else(|| force("fy_viscous", a.fy_viscous, b.fy_viscous))
         {
             return Some(d);
         }

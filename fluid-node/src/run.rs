@@ -7,7 +7,7 @@
 use crate::link::{Link, LocalLink, order_states};
 use crate::output::ghia::GhiaReference;
 use crate::output::summary::Summary;
-use crate::output::{self, RunContext, StepDone};
+use crate::output::{self, References, RunContext, StepDone};
 use anyhow::{Context, Result};
 use protocol::config::SceneConfig;
 use protocol::data::DataSource;
@@ -82,14 +82,14 @@ pub fn run_scene(
     let cpu0 = cpu_seconds();
     let mut summary = Summary::new(&config);
     // Everything the run needs is had before step 1: a missing table fails it now.
-    let (reference, mut sim) = match setup(&config, link, &mut summary) {
+    let (references, mut sim) = match setup(&config, link, &mut summary) {
         Ok(setup) => setup,
         Err(e) => {
             end_log(link, &format!("{e:#}"));
             return Err(e);
         }
     };
-    let mut outputs = output::for_scene(&config, out_dir, reference);
+    let mut outputs = output::for_scene(&config, out_dir, references);
     let mut files = Vec::new();
     let run = &mut RunContext {
         sim: &mut sim,
@@ -293,17 +293,36 @@ fn end_log(link: &mut dyn Link, status: &str) {
     let _ = link.finish();
 }
 
-/// What a run needs before step 1: the Ghia table of a single-lid cavity
-/// (a note in `summary` when it has none for the case) and the simulation at t = 0.
+/// What a run needs before step 1: the references it compares with (a note
+/// in `summary` for each that does not exist for the case) and the
+/// simulation at t = 0.
 fn setup(
     config: &SceneConfig,
     link: &mut dyn Link,
     summary: &mut Summary,
-) -> Result<(Option<GhiaReference>, Simulation)> {
-    let (reference, notes) = ghia_reference(config)?;
+) -> Result<(References, Simulation)> {
+    let (references, notes) = references(config)?;
     let sim = start(config, link)?;
     summary.notes = notes;
-    Ok((reference, sim))
+    Ok((references, sim))
+}
+
+/// The references of the comparisons a run of `config` makes, with a note
+/// for each comparison that has none for this case.
+fn references(config: &SceneConfig) -> Result<(References, Vec<String>)> {
+    let (ghia, mut notes) = ghia_reference(config)?;
+    let (drag, drag_notes) = output::drag::references(config)?;
+    notes.extend(drag_notes);
+    let (added_mass, added_mass_notes) = output::oscillation::references(config)?;
+    notes.extend(added_mass_notes);
+    Ok((
+        References {
+            ghia,
+            drag,
+            added_mass,
+        },
+        notes,
+    ))
 }
 
 /// Checks, before anything runs, what a run of `config` reads besides its
@@ -311,7 +330,7 @@ fn setup(
 /// NACA coefficients, the swimmer kinematics), and that its bodies can be
 /// sampled. An error names the table or the body.
 pub fn preflight(config: &SceneConfig) -> Result<()> {
-    ghia_reference(config)?;
+    references(config)?;
     if !config.bodies.is_empty() {
         body_node::SceneBodies::new(config).context("sampling the bodies")?;
     }

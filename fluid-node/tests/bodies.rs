@@ -75,3 +75,81 @@ fn translating_cylinder_feels_drag_opposite_to_its_motion() {
     // cylinder does work on the fluid (power > 0).
     assert!(f.fx < 0.0 && f.power > 0.0, "{f:?}");
 }
+
+/// The fluid particles of a fresh simulation of `name` that the body node's
+/// own geometry (`Body::contains`, not the solver's outline polygon) finds
+/// inside a body, and those within `margin` of one (a point `margin` away in
+/// one of 16 directions inside it).
+fn start_overlaps(name: &str, overrides: &[&str], margin_over_dx: f64) -> (usize, usize, usize) {
+    let (sim, bodies) = scene(name, overrides);
+    let dx = sim.config.resolution.dx;
+    let p = &sim.particles;
+    let fluid: Vec<[f64; 2]> = (0..p.len())
+        .filter(|&i| p.kind[i] == sph::particles::Kind::Fluid)
+        .map(|i| p.pos[i])
+        .collect();
+    let inside = fluid
+        .iter()
+        .filter(|&&x| bodies.iter().any(|b| b.contains(x, 0.0)))
+        .count();
+    let near = fluid
+        .iter()
+        .filter(|&&x| {
+            (0..16).any(|k| {
+                let a = std::f64::consts::TAU * k as f64 / 16.0;
+                let y = [
+                    x[0] + margin_over_dx * dx * a.cos(),
+                    x[1] + margin_over_dx * dx * a.sin(),
+                ];
+                bodies.iter().any(|b| b.contains(y, 0.0))
+            })
+        })
+        .count();
+    (inside, near, fluid.len())
+}
+
+#[test]
+fn no_fluid_particle_starts_inside_a_cylinder_at_any_depth() {
+    // At dx = 0.1 the old reach-limited test left 24 fluid particles inside
+    // this cylinder (radii 0.21 to 0.70 for R = 1), 206 at dx = 0.05.
+    for dx in ["0.1", "0.05", "0.025"] {
+        let set = format!("resolution.dx={dx}");
+        let (inside, near, fluid) = start_overlaps("moving_cylinder_re1000", &[&set], 0.45);
+        assert_eq!(
+            (inside, near),
+            (0, 0),
+            "dx = {dx}: of {fluid} fluid particles"
+        );
+    }
+}
+
+#[test]
+fn no_fluid_particle_starts_inside_or_against_a_block_a_fish_or_a_leech() {
+    for (scene, dx) in [
+        ("moving_block_re1000", "0.05"),
+        ("fish_single", "0.02"),
+        ("fish_free_swim", "0.04"),
+        ("leech_single", "0.02"),
+        ("fish_four_staggered", "0.04"),
+    ] {
+        let set = format!("resolution.dx={dx}");
+        let (inside, near, fluid) = start_overlaps(scene, &[&set], 0.45);
+        assert_eq!(
+            (inside, near),
+            (0, 0),
+            "{scene} at dx = {dx}: of {fluid} fluid particles"
+        );
+    }
+}
+
+#[test]
+fn the_cylinder_runs_at_half_its_default_spacing() {
+    // dx = 0.05 blew up within its first 3–11 steps with fluid left inside the body.
+    let (mut sim, bodies) = scene(
+        "moving_cylinder_re1000",
+        &["resolution.dx=0.05", "time.end=1.5", "output.png=false"],
+    );
+    run(&mut sim, &bodies);
+    assert!(sim.steps >= 10, "{} steps", sim.steps);
+    assert_eq!(sim.max_penetrations, 0);
+}

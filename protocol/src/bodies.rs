@@ -149,8 +149,39 @@ pub enum Motion {
         /// Velocity U = [u, v].
         velocity: [f64; 2],
     },
+    /// Rigid oscillation from rest, x(t) = x0 + d (1 − cos 2πt/T): velocity
+    /// d (2π/T) sin 2πt/T, zero at t = 0, so the fluid starts at rest with the
+    /// body (the added-mass test of an oscillating cylinder).
+    Oscillating {
+        /// Half the stroke, d = [dx, dy]: the body travels 2d and back.
+        displacement: [f64; 2],
+        /// Period T.
+        period: f64,
+    },
     /// Travelling-wave undulation of the midline (naca and leech only).
     Undulating(Undulation),
+}
+
+impl Motion {
+    /// Displacement from the start and velocity of a rigid motion at time t
+    /// (zero for an undulation, whose midline moves instead).
+    pub fn rigid(&self, t: f64) -> ([f64; 2], [f64; 2]) {
+        match *self {
+            Motion::Fixed | Motion::Undulating(_) => ([0.0; 2], [0.0; 2]),
+            Motion::Translating { velocity } => ([velocity[0] * t, velocity[1] * t], velocity),
+            Motion::Oscillating {
+                displacement: d,
+                period,
+            } => {
+                let omega = 2.0 * std::f64::consts::PI / period;
+                let (sin, cos) = (omega * t).sin_cos();
+                (
+                    [d[0] * (1.0 - cos), d[1] * (1.0 - cos)],
+                    [d[0] * omega * sin, d[1] * omega * sin],
+                )
+            }
+        }
+    }
 }
 
 /// Midline law y_c(x, t) = r(t) A(x) sin(2π (x/λ − t/T) + φ), thesis eq. 6.0.2.
@@ -219,6 +250,9 @@ pub enum MotionKind {
     /// Rigid translation.
     #[serde(rename = "translating")]
     Translating,
+    /// Rigid oscillation from rest.
+    #[serde(rename = "oscillating")]
+    Oscillating,
     /// Midline undulation.
     #[serde(rename = "undulating")]
     Undulating,
@@ -230,6 +264,7 @@ impl MotionKind {
         match self {
             MotionKind::Fixed => "fixed",
             MotionKind::Translating => "translating",
+            MotionKind::Oscillating => "oscillating",
             MotionKind::Undulating => "undulating",
         }
     }
@@ -271,11 +306,14 @@ pub struct BodyTable {
     pub size: Option<[f64; 2]>,
     /// Leading edge / head (naca, leech) or centre (cylinder, block) at t = 0.
     pub position: [f64; 2],
-    /// "fixed", "translating" or "undulating".
+    /// "fixed", "translating", "oscillating" or "undulating".
     pub motion: MotionKind,
     /// Velocity [u, v] (translating).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub velocity: Option<[f64; 2]>,
+    /// Half stroke d of x0 + d (1 − cos 2πt/T) (oscillating).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub displacement: Option<[f64; 2]>,
     /// Amplitude envelope: "linear" or "carling" (undulating).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub envelope: Option<EnvelopeKind>,
@@ -285,7 +323,7 @@ pub struct BodyTable {
     /// Wavelength λ (undulating).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub wavelength: Option<f64>,
-    /// Period T (undulating).
+    /// Period T (undulating, oscillating).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub period: Option<f64>,
     /// Phase φ in radians (undulating; default 0).
@@ -315,6 +353,7 @@ impl BodyTable {
             ("radius", self.radius.is_some()),
             ("size", self.size.is_some()),
             ("velocity", self.velocity.is_some()),
+            ("displacement", self.displacement.is_some()),
             ("envelope", self.envelope.is_some()),
             ("amplitude", self.amplitude.is_some()),
             ("wavelength", self.wavelength.is_some()),
@@ -402,6 +441,13 @@ impl BodyConfig {
                 },
                 &["velocity"],
             ),
+            MotionKind::Oscillating => (
+                Motion::Oscillating {
+                    displacement: required(table.displacement, "displacement", &motion_of)?,
+                    period: required(table.period, "period", &motion_of)?,
+                },
+                &["displacement", "period"],
+            ),
             MotionKind::Undulating => {
                 let envelope = match required(table.envelope, "envelope", &motion_of)? {
                     EnvelopeKind::Linear => Envelope::Linear {
@@ -483,6 +529,7 @@ impl From<BodyConfig> for BodyTable {
             position: config.position,
             motion: MotionKind::Fixed,
             velocity: None,
+            displacement: None,
             envelope: None,
             amplitude: None,
             wavelength: None,
@@ -527,6 +574,14 @@ impl From<BodyConfig> for BodyTable {
             Motion::Translating { velocity } => {
                 table.motion = MotionKind::Translating;
                 table.velocity = Some(velocity);
+            }
+            Motion::Oscillating {
+                displacement,
+                period,
+            } => {
+                table.motion = MotionKind::Oscillating;
+                table.displacement = Some(displacement);
+                table.period = Some(period);
             }
             Motion::Undulating(u) => {
                 table.motion = MotionKind::Undulating;
@@ -637,6 +692,13 @@ impl BodyConfig {
         match self.motion {
             Motion::Fixed => {}
             Motion::Translating { velocity } => finite(p, "velocity", &velocity)?,
+            Motion::Oscillating {
+                displacement,
+                period,
+            } => {
+                finite(p, "displacement", &displacement)?;
+                positive(p, "period", period)?;
+            }
             Motion::Undulating(u) => {
                 if matches!(self.shape, Shape::Cylinder { .. } | Shape::Block { .. }) {
                     return Err(format!(

@@ -298,6 +298,14 @@ pub struct PressureConfig {
     /// again; 0 = off (the thesis).
     #[serde(default)]
     pub density_relaxation: f64,
+    /// Extra projections near the bodies each step (projection schemes): the
+    /// divergence the step's correction left within a few spacings of a body
+    /// is projected out again. In the fictitious domain the body's interior
+    /// takes part in the Poisson problem as fluid would, so one solve answers
+    /// about half of a body's motion (exactly half for a circle, every Fourier
+    /// mode); each pass halves the rest. 0 = the thesis's single solve.
+    #[serde(default)]
+    pub body_passes: usize,
     /// How ∇p reaches the particles (isph-fem).
     #[serde(default = "default_gradient_route")]
     pub gradient: GradientRoute,
@@ -323,6 +331,7 @@ impl Default for PressureConfig {
             mls_min_reciprocal_condition: default_mls_rcond(),
             wall_flux: false,
             density_relaxation: 0.0,
+            body_passes: 0,
             gradient: default_gradient_route(),
             internal_nodes: default_internal_nodes(),
             internal_radius_over_element: default_internal_radius(),
@@ -612,6 +621,15 @@ impl SceneConfig {
             return bad(
                 "pressure.density_relaxation",
                 format!("must lie in [0, 1], got {alpha}"),
+            );
+        }
+        if self.pressure.body_passes > 8 {
+            return bad(
+                "pressure.body_passes",
+                format!(
+                    "at most 8 (each halves what is left), got {}",
+                    self.pressure.body_passes
+                ),
             );
         }
         if self.output.centerline_points < 65 {

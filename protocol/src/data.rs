@@ -25,6 +25,19 @@ pub const NACA_THICKNESS: &str = "naca4_thickness.csv";
 /// Published midline laws A(x), λ, T of 2D undulatory swimmers.
 pub const SWIMMER_KINEMATICS: &str = "undulating_swimmer_kinematics.csv";
 
+/// Koumoutsakos & Leonard (1995), the drag history C_D(t_R) of an
+/// impulsively started cylinder, by Reynolds number U D/ν.
+pub const KOUMOUTSAKOS_LEONARD: [(f64, &str); 4] = [
+    (40.0, "koumoutsakos_leonard1995_cd_Re40.csv"),
+    (550.0, "koumoutsakos_leonard1995_cd_Re550.csv"),
+    (3000.0, "koumoutsakos_leonard1995_cd_Re3000.csv"),
+    (9500.0, "koumoutsakos_leonard1995_cd_Re9500.csv"),
+];
+
+/// The potential-flow added-mass coefficient of a cylinder in a closed tank,
+/// computed by `docs/added_mass_tank.py --csv`.
+pub const CYLINDER_ADDED_MASS_TANK: &str = "cylinder_added_mass_tank.csv";
+
 /// Every table of `data/`, by file name, as compiled in.
 const TABLES: &[(&str, &str)] = &[
     (
@@ -66,6 +79,10 @@ const TABLES: &[(&str, &str)] = &[
     (
         "koumoutsakos_leonard1995_cd_Re3000.csv",
         include_str!("../../data/koumoutsakos_leonard1995_cd_Re3000.csv"),
+    ),
+    (
+        CYLINDER_ADDED_MASS_TANK,
+        include_str!("../../data/cylinder_added_mass_tank.csv"),
     ),
     (
         "koumoutsakos_leonard1995_cd_Re9500.csv",

@@ -38,6 +38,14 @@ const SCENES: &[(&str, &str)] = &[
         include_str!("../../configs/cavity_re400.toml"),
     ),
     (
+        "cylinder_oscillating",
+        include_str!("../../configs/cylinder_oscillating.toml"),
+    ),
+    (
+        "cylinder_start",
+        include_str!("../../configs/cylinder_start.toml"),
+    ),
+    (
         "fish_four_aligned",
         include_str!("../../configs/fish_four_aligned.toml"),
     ),

@@ -64,12 +64,15 @@ impl Header {
 }
 
 /// Force and power of the fluid on one body (SI units of the scene).
+///
+/// The pressure and viscous parts were added to version 1 without changing
+/// it: a message without them reads with NaN there ("not sent").
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BodyForce {
     /// Body name, as in the scene.
     pub body: String,
-    /// Force on the body, x component.
+    /// Force on the body, x component: the pressure part plus the viscous part.
     pub fx: f64,
     /// Force on the body, y component.
     pub fy: f64,
@@ -77,6 +80,23 @@ pub struct BodyForce {
     pub torque: f64,
     /// Power the body spends on the fluid, P = −∮ (σ·n)·u_body ds.
     pub power: f64,
+    /// The pressure part of `fx`, −∮ p n_x ds.
+    #[serde(default = "not_sent")]
+    pub fx_pressure: f64,
+    /// The pressure part of `fy`.
+    #[serde(default = "not_sent")]
+    pub fy_pressure: f64,
+    /// The viscous part of `fx`.
+    #[serde(default = "not_sent")]
+    pub fx_viscous: f64,
+    /// The viscous part of `fy`.
+    #[serde(default = "not_sent")]
+    pub fy_viscous: f64,
+}
+
+/// The value of a field an older sender did not send.
+fn not_sent() -> f64 {
+    f64::NAN
 }
 
 /// Fluid → bodies: the body states of step n, please.
@@ -1055,6 +1075,10 @@ mod tests {
             fy: 1e-310,
             torque: 0.25,
             power: f64::NAN,
+            fx_pressure: -0.5,
+            fy_pressure: 1.0,
+            fx_viscous: 0.5,
+            fy_viscous: f64::MIN_POSITIVE,
         };
         let request = StepRequest {
             header: Header::new(&run(), 7, 0.07),
@@ -1261,6 +1285,46 @@ mod tests {
         .unwrap();
         let e = decode::<StepRequest>(&payload).unwrap_err().to_string();
         assert!(e.contains("dt"), "{e}");
+    }
+
+    #[test]
+    fn forces_of_a_sender_without_their_parts_read_with_nan_parts() {
+        #[derive(Serialize)]
+        struct OldForce {
+            body: &'static str,
+            fx: f64,
+            fy: f64,
+            torque: f64,
+            power: f64,
+        }
+        #[derive(Serialize)]
+        struct OldForces {
+            header: Header,
+            forces: Vec<OldForce>,
+        }
+        let message = OldForces {
+            header: Header::new(&run(), 3, 0.3),
+            forces: vec![OldForce {
+                body: "fish",
+                fx: -1.5,
+                fy: 0.25,
+                torque: 0.0,
+                power: 2.0,
+            }],
+        };
+        let mut payload = Vec::new();
+        ciborium::into_writer(
+            &EnvelopeOut {
+                kind: "forces",
+                message: &message,
+            },
+            &mut payload,
+        )
+        .unwrap();
+        let f = &decode::<Forces>(&payload).unwrap().forces[0];
+        assert_eq!((f.fx, f.fy, f.power), (-1.5, 0.25, 2.0));
+        assert!(f.fx_pressure.is_nan() && f.fy_pressure.is_nan());
+        assert!(f.fx_viscous.is_nan() && f.fy_viscous.is_nan());
     }
 
     #[test]

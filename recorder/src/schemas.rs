@@ -262,6 +262,10 @@ fn forces_array() -> Value {
                 "fy": number("force on the body, y"),
                 "torque": number("torque about the body's reference point"),
                 "power": number("power the body spends on the fluid"),
+                "fx_pressure": number("the pressure part of fx"),
+                "fy_pressure": number("the pressure part of fy"),
+                "fx_viscous": number("the viscous part of fx"),
+                "fy_viscous": number("the viscous part of fy"),
             }),
         ),
     })

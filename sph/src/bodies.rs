@@ -1,6 +1,7 @@
 //! Moving bodies as seen by the fluid: boundary particles whose positions and
 //! velocities come from the body node every step (the fictitious domain of
-//! DESIGN §2), the inside test behind the penetration count and the guard,
+//! DESIGN §2), the inside test (the outline's polygon) behind the start, the
+//! penetration count and the guard,
 //! and the force, torque and power the fluid exerts on each body.
 
 use protocol::state::BodyState;
@@ -81,24 +82,51 @@ impl BodySet {
         Ok(())
     }
 
-    /// The body and surface sample a point is inside of: the nearest surface
-    /// sample within `reach` whose outward normal points away from the point.
-    pub fn inside(&self, x: [f64; 2], reach: f64) -> Option<(usize, usize)> {
-        let mut best: Option<(usize, usize, f64)> = None;
-        for (b, state) in self.states.iter().enumerate() {
-            let s = &state.surface;
-            for (k, p) in s.positions.iter().enumerate() {
-                let d = [x[0] - p[0], x[1] - p[1]];
-                let r2 = d[0] * d[0] + d[1] * d[1];
-                if r2 < reach * reach && best.is_none_or(|(_, _, r)| r2 < r) {
-                    best = Some((b, k, r2));
-                }
+    /// Whether `x` lies inside the closed outline of body `b`: the polygon
+    /// through its surface samples, which go around the body in order
+    /// (counter-clockwise). A crossing count, so it holds at any depth and
+    /// for any shape, and knows nothing of the body's particles.
+    pub fn encloses(&self, b: usize, x: [f64; 2]) -> bool {
+        let s = &self.states[b].surface.positions;
+        let mut inside = false;
+        for (k, p) in s.iter().enumerate() {
+            let q = s[(k + 1) % s.len()];
+            if (p[1] > x[1]) != (q[1] > x[1])
+                && x[0] < p[0] + (x[1] - p[1]) / (q[1] - p[1]) * (q[0] - p[0])
+            {
+                inside = !inside;
             }
         }
-        let (b, k, _) = best?;
-        let s = &self.states[b].surface;
-        let (p, n) = (s.positions[k], s.normals[k]);
-        ((x[0] - p[0]) * n[0] + (x[1] - p[1]) * n[1] < 0.0).then_some((b, k))
+        inside
+    }
+
+    /// Distance from `x` to the outline of body `b` (the polygon through its
+    /// surface samples).
+    pub fn outline_distance(&self, b: usize, x: [f64; 2]) -> f64 {
+        let s = &self.states[b].surface.positions;
+        let mut nearest = f64::INFINITY;
+        for (k, p) in s.iter().enumerate() {
+            let q = s[(k + 1) % s.len()];
+            let (d, e) = ([q[0] - p[0], q[1] - p[1]], [x[0] - p[0], x[1] - p[1]]);
+            let length2 = d[0] * d[0] + d[1] * d[1];
+            let t = if length2 > 0.0 {
+                ((e[0] * d[0] + e[1] * d[1]) / length2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            nearest = nearest.min((e[0] - t * d[0]).hypot(e[1] - t * d[1]));
+        }
+        nearest
+    }
+
+    /// The body whose outline encloses `x`, if any, with its surface sample
+    /// nearest to `x`.
+    pub fn enclosing(&self, x: [f64; 2]) -> Option<(usize, usize)> {
+        let b = (0..self.states.len()).find(|&b| self.encloses(b, x))?;
+        let s = &self.states[b].surface.positions;
+        let distance2 = |k: usize| (x[0] - s[k][0]).powi(2) + (x[1] - s[k][1]).powi(2);
+        let k = (0..s.len()).min_by(|&i, &j| distance2(i).total_cmp(&distance2(j)))?;
+        Some((b, k))
     }
 
     /// Bounding box of every body, grown by `margin`.

@@ -61,7 +61,7 @@ pub fn push_out_of_bodies(bodies: &BodySet, particles: &mut Particles, dx: f64) 
         if !in_any_box(&boxes, *x) {
             return 0;
         }
-        match bodies.inside(*x, 3.0 * dx) {
+        match bodies.enclosing(*x) {
             Some((b, k)) => {
                 let s = &bodies.states[b].surface;
                 let (q, n) = (s.positions[k], s.normals[k]);

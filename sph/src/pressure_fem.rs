@@ -2,6 +2,7 @@
 //! from the particles to the nodes of a fixed Q8 grid, a Galerkin Poisson solve
 //! with the stiffness factored once, and ∇p back at the particles.
 
+use crate::bodies::in_any_box;
 use crate::error::SimError;
 use crate::fem::{BoundaryEdge, PoissonSolver, Q8Grid, add_boundary_load};
 use crate::fem_internal::InternalNodeMls;
@@ -28,6 +29,8 @@ pub struct FemPressure {
     boundary_load: Vec<f64>,
     node_source: Vec<f64>,
     node_p: Vec<f64>,
+    /// The step's pressure: its first solve plus the passes near the bodies.
+    step_p: Vec<f64>,
     counts: MlsFallbackCounts,
     solves: u64,
 }
@@ -93,6 +96,7 @@ impl FemPressure {
             node_div: vec![0.0; n],
             node_source: vec![0.0; n],
             node_p: vec![0.0; n],
+            step_p: vec![0.0; n],
             counts: MlsFallbackCounts::default(),
             solves: 0,
         })
@@ -132,10 +136,16 @@ impl FemPressure {
         add_boundary_load(&sides, &flux, &mut self.boundary_load);
     }
 
-    /// MLS of the particle divergence at every FEM node (thesis Step 4).
+    /// MLS of the particle divergence at every FEM node (thesis Step 4), or
+    /// at the nodes inside the boxes of `region` (the others get 0).
     /// Fluid particles carry their divergence; obstacle particles carry 0, the
     /// divergence of a rigid (or solenoidal) body motion in the fictitious domain.
-    fn particles_to_nodes(&mut self, input: &ProjectionInput, div: &[f64]) {
+    fn particles_to_nodes(
+        &mut self,
+        input: &ProjectionInput,
+        div: &[f64],
+        region: Option<&[[[f64; 2]; 2]]>,
+    ) {
         let radius = self.mls.radius;
         let particles = input.particles;
         let cells = input.cells;
@@ -145,6 +155,10 @@ impl FemPressure {
             .par_iter()
             .zip(self.node_div.par_iter_mut())
             .map(|(&node, out)| {
+                if region.is_some_and(|boxes| !in_any_box(boxes, node)) {
+                    *out = 0.0;
+                    return MlsFallbackCounts::default();
+                }
                 let mut fit = MlsAccumulator::new(settings);
                 cells.for_each_within(&particles.pos, node, radius, |j, r| {
                     let value = match particles.kind[j] {
@@ -166,18 +180,22 @@ impl FemPressure {
     }
 }
 
-impl PoissonProjection for FemPressure {
-    fn solve(
+impl FemPressure {
+    /// One solve: p2g at the nodes in `region` (every node when None), the
+    /// Poisson solve, ∇p and p at the particles.
+    #[allow(clippy::too_many_arguments)]
+    fn solve_in(
         &mut self,
         input: &ProjectionInput,
         div: &[f64],
         dt: f64,
+        region: Option<&[[[f64; 2]; 2]]>,
         grad_p: &mut [[f64; 2]],
         p: &mut [f64],
         timing: &mut PhaseTimes,
     ) -> Result<(), String> {
         let mut clock = Instant::now();
-        self.particles_to_nodes(input, div);
+        self.particles_to_nodes(input, div, region);
         lap(&mut clock, &mut timing.p2g);
         // K p = −(ρ/Δt) M D + ∮ N ∂p/∂n (DESIGN §2 step 4): homogeneous Neumann
         // walls (the thesis) or the wall flux (`pressure.wall_flux`).
@@ -222,6 +240,43 @@ impl PoissonProjection for FemPressure {
             });
         lap(&mut clock, &mut timing.g2p);
         Ok(())
+    }
+}
+
+impl PoissonProjection for FemPressure {
+    fn solve(
+        &mut self,
+        input: &ProjectionInput,
+        div: &[f64],
+        dt: f64,
+        grad_p: &mut [[f64; 2]],
+        p: &mut [f64],
+        timing: &mut PhaseTimes,
+    ) -> Result<(), String> {
+        self.solve_in(input, div, dt, None, grad_p, p, timing)?;
+        self.step_p.clone_from(&self.node_p);
+        Ok(())
+    }
+
+    fn solve_near(
+        &mut self,
+        input: &ProjectionInput,
+        div: &[f64],
+        dt: f64,
+        region: &[[[f64; 2]; 2]],
+        grad_p: &mut [[f64; 2]],
+        p: &mut [f64],
+        timing: &mut PhaseTimes,
+    ) -> Result<(), String> {
+        self.solve_in(input, div, dt, Some(region), grad_p, p, timing)?;
+        for (total, pass) in self.step_p.iter_mut().zip(&self.node_p) {
+            *total += pass;
+        }
+        Ok(())
+    }
+
+    fn pressure_at(&self, x: [f64; 2]) -> Option<f64> {
+        Some(self.solver.grid().interpolate(&self.step_p, x))
     }
 
     fn divergence_walls(&self) -> Walls {

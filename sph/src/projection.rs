@@ -70,6 +70,31 @@ pub trait PoissonProjection: Send + Sync {
         timing: &mut PhaseTimes,
     ) -> Result<(), String>;
 
+    /// A pass near the bodies after the step's correction: as [`Self::solve`]
+    /// for a divergence `div` that is zero outside the boxes of `region`, so
+    /// that a solver may transfer it there only; its pressure is added to the
+    /// step's pressure field ([`Self::pressure_at`]).
+    #[allow(clippy::too_many_arguments)]
+    fn solve_near(
+        &mut self,
+        input: &ProjectionInput,
+        div: &[f64],
+        dt: f64,
+        _region: &[[[f64; 2]; 2]],
+        grad_p: &mut [[f64; 2]],
+        p: &mut [f64],
+        timing: &mut PhaseTimes,
+    ) -> Result<(), String> {
+        self.solve(input, div, dt, grad_p, p, timing)
+    }
+
+    /// The step's pressure field at `x` (the sum of its solves), where the
+    /// solver has a field between the particles: the FEM grid does, the SPH
+    /// Poisson matrix does not (None).
+    fn pressure_at(&self, _x: [f64; 2]) -> Option<f64> {
+        None
+    }
+
     /// Counters so far.
     fn stats(&self) -> PressureStats;
 

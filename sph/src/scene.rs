@@ -1,7 +1,7 @@
 //! Initial particles of a scene: a fluid lattice filling the box, wall layers
 //! deep enough for the kernel support, and filled fixed obstacles.
 
-use crate::bodies::BodySet;
+use crate::bodies::{BodySet, in_any_box};
 use crate::particles::{Kind, Particles};
 use protocol::config::{InitialFlow, SceneConfig};
 use std::f64::consts::PI;
@@ -174,16 +174,18 @@ pub fn build_particles(
     particles
 }
 
-/// True when a fluid particle at `p` would sit inside a body or closer than
-/// half a spacing to one of its particles.
+/// How far the initial fluid stays off a body's outline, in units of dx: the
+/// first fluid layer then sits about a spacing from the body's outer
+/// particles (half a spacing inside the outline), as on a flat wall.
+pub const BODY_START_MARGIN_OVER_DX: f64 = 0.5;
+
+/// True when a fluid particle at `p` would sit inside a body, or closer to
+/// its outline than [`BODY_START_MARGIN_OVER_DX`] spacings.
 fn overlaps_body(bodies: &BodySet, p: [f64; 2], dx: f64) -> bool {
-    if bodies.is_empty() {
-        return false;
-    }
-    let near = bodies.states.iter().any(|s| {
-        s.positions
-            .iter()
-            .any(|q| (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) < 0.25 * dx * dx)
-    });
-    near || bodies.inside(p, 3.0 * dx).is_some()
+    let boxes = bodies.bounds(dx);
+    (0..bodies.states.len()).any(|b| {
+        in_any_box(&boxes[b..=b], p)
+            && (bodies.encloses(b, p)
+                || bodies.outline_distance(b, p) < BODY_START_MARGIN_OVER_DX * dx)
+    })
 }

@@ -98,7 +98,14 @@ struct Scratch {
     pressure: Vec<f64>,
     renorm_source: Vec<Renorm>,
     density: Vec<f64>,
+    /// α (ρ0 − ρ)/(ρ0 Δt) of the density-invariant term, the divergence a step aims at.
+    density_source: Vec<f64>,
     p_over_rho2: Vec<f64>,
+    /// The passes near the bodies: velocity, its divergence, ∇p and p of a pass.
+    pass_u: Vec<[f64; 2]>,
+    pass_div: Vec<f64>,
+    pass_grad_p: Vec<[f64; 2]>,
+    pass_p: Vec<f64>,
 }
 
 impl Simulation {
@@ -449,8 +456,9 @@ impl Simulation {
         lap(&mut clock, &mut self.timing.neighbours);
         self.wcsph_rates(eos, &mut clock);
         self.kick(0.5 * dt, continuity);
-        self.compute_body_forces();
         lap(&mut clock, &mut self.timing.integration);
+        self.compute_body_forces();
+        lap(&mut clock, &mut self.timing.body_forces);
         self.time += dt;
         Ok(StepReport {
             dt,
@@ -519,14 +527,20 @@ impl Simulation {
             return;
         }
         let dx = self.config.resolution.dx;
-        self.body_forces = with_kernel!(self.kernel, |k| forces::body_forces(
-            &k,
-            &self.cells,
-            &self.particles,
-            &self.bodies,
-            self.nu,
-            dx
-        ));
+        let input = forces::ForceInput {
+            cells: &self.cells,
+            particles: &self.particles,
+            bodies: &self.bodies,
+            wall_velocity: &self.wall_vel,
+            nu: self.nu,
+            dx,
+        };
+        let integrator = &self.integrator;
+        let field = |x: [f64; 2]| match integrator {
+            Integrator::Projection(solver) => solver.pressure_at(x),
+            Integrator::Wcsph(_) => None,
+        };
+        self.body_forces = with_kernel!(self.kernel, |k| forces::body_forces(&k, &input, &field));
     }
 
     fn kick(&mut self, half_dt: f64, continuity: bool) {
@@ -626,19 +640,28 @@ impl Simulation {
                 self.nu,
                 &mut self.scratch.visc,
             );
+            // Body particles take their velocity at t_{n+1}, so that the
+            // projection answers the body's motion of this step, not the last.
             let s = &mut self.scratch;
             let p = &self.particles;
+            let bodies = &self.bodies;
+            let next = next.as_deref();
             s.u_old.copy_from_slice(&p.vel);
             s.u_star.par_iter_mut().enumerate().for_each(|(i, us)| {
                 let u = p.vel[i];
-                *us = if p.kind[i] == Kind::Fluid {
-                    let a = s.visc[i];
-                    [
-                        u[0] + dt * (a[0] + body_force[0]),
-                        u[1] + dt * (a[1] + body_force[1]),
-                    ]
-                } else {
-                    u
+                *us = match p.kind[i] {
+                    Kind::Fluid => {
+                        let a = s.visc[i];
+                        [
+                            u[0] + dt * (a[0] + body_force[0]),
+                            u[1] + dt * (a[1] + body_force[1]),
+                        ]
+                    }
+                    Kind::Body => match (next, bodies.owner(p.id[i])) {
+                        (Some(states), Some((b, k))) => states[b].velocities[k],
+                        _ => u,
+                    },
+                    Kind::Wall | Kind::Obstacle => u,
                 };
             });
             lap(&mut clock, &mut self.timing.forces);
@@ -675,13 +698,20 @@ impl Simulation {
                 operators::summation_density(&k, &self.cells, p, &mut s.density);
                 let rho0 =
                     lattice_density(&k, self.config.resolution.dx, self.config.fluid.density);
+                s.density_source.clear();
+                s.density_source.resize(n, 0.0);
                 operators::add_density_invariant_source(
                     p,
                     &s.density,
                     rho0,
                     alpha / dt,
-                    &mut s.div,
+                    &mut s.density_source,
                 );
+                for (d, source) in s.div.iter_mut().zip(&s.density_source) {
+                    *d += source;
+                }
+            } else {
+                s.density_source.clear();
             }
             lap(&mut clock, &mut self.timing.divergence);
         });
@@ -711,7 +741,6 @@ impl Simulation {
                 what,
             })?;
         std::mem::swap(&mut self.particles.p, &mut self.scratch.pressure);
-        self.compute_body_forces();
         clock = Instant::now();
         // 6. Corrector u^{n+1} = u* − Δt/ρ ∇p (thesis eq. 3.0.19).
         let rho0 = self.config.fluid.density;
@@ -734,6 +763,13 @@ impl Simulation {
                 });
         }
         lap(&mut clock, &mut self.timing.integration);
+        // 6b. Passes near the bodies (`pressure.body_passes`).
+        for _ in 0..self.config.pressure.body_passes {
+            self.body_pass(dt, walls)?;
+        }
+        clock = Instant::now();
+        self.compute_body_forces();
+        lap(&mut clock, &mut self.timing.body_forces);
         // 7. Optional Fickian shifting (Lind et al. 2012), evaluated at rⁿ.
         if self.config.solver.shifting {
             let s = &mut self.scratch;
@@ -784,6 +820,101 @@ impl Simulation {
         })
     }
 
+    /// One projection near the bodies after the step's correction: the
+    /// divergence of the corrected velocity (body particles at t_{n+1}) less
+    /// the density-invariant target, at the fluid particles within
+    /// [`BODY_PASS_REACH_OVER_DX`] spacings of a body, projected out again.
+    fn body_pass(&mut self, dt: f64, walls: Walls) -> Result<(), SimError> {
+        if self.bodies.is_empty() {
+            return Ok(());
+        }
+        let mut clock = Instant::now();
+        let n = self.particles.len();
+        let region = self
+            .bodies
+            .bounds(BODY_PASS_REACH_OVER_DX * self.config.resolution.dx);
+        let s = &mut self.scratch;
+        s.pass_u.resize(n, [0.0; 2]);
+        s.pass_div.resize(n, 0.0);
+        s.pass_grad_p.resize(n, [0.0; 2]);
+        s.pass_p.resize(n, 0.0);
+        let p = &self.particles;
+        s.pass_u.par_iter_mut().enumerate().for_each(|(i, u)| {
+            *u = if p.kind[i] == Kind::Fluid {
+                p.vel[i]
+            } else {
+                s.u_star[i]
+            };
+        });
+        let renorm = match walls {
+            Walls::Included => &self.renorm,
+            Walls::Excluded => &s.renorm_source,
+        };
+        with_kernel!(self.kernel, |k| operators::divergence_over(
+            &k,
+            &self.cells,
+            p,
+            &s.pass_u,
+            renorm,
+            walls,
+            &mut s.pass_div
+        ));
+        let target = &s.density_source;
+        s.pass_div.par_iter_mut().enumerate().for_each(|(i, d)| {
+            if !in_any_box(&region, p.pos[i]) {
+                *d = 0.0;
+            } else if let Some(source) = target.get(i) {
+                *d += source;
+            }
+        });
+        lap(&mut clock, &mut self.timing.divergence);
+        let Integrator::Projection(solver) = &mut self.integrator else {
+            unreachable!("body passes run only for projection schemes")
+        };
+        let rho0 = self.config.fluid.density;
+        let input = projection::ProjectionInput {
+            kernel: self.kernel,
+            cells: &self.cells,
+            particles: p,
+            renorm: &self.renorm,
+            u_star: &s.pass_u,
+            rho0,
+        };
+        solver
+            .solve_near(
+                &input,
+                &s.pass_div,
+                dt,
+                &region,
+                &mut s.pass_grad_p,
+                &mut s.pass_p,
+                &mut self.timing,
+            )
+            .map_err(|what| SimError::Pressure {
+                time: self.time,
+                what,
+            })?;
+        let mut clock = Instant::now();
+        let p = &mut self.particles;
+        let kind = &p.kind;
+        p.vel
+            .par_iter_mut()
+            .zip(p.acc.par_iter_mut())
+            .zip(p.p.par_iter_mut())
+            .enumerate()
+            .for_each(|(i, ((v, a), pressure))| {
+                *pressure += s.pass_p[i];
+                if kind[i] != Kind::Fluid {
+                    return;
+                }
+                let (g, uo) = (s.pass_grad_p[i], s.u_old[i]);
+                *v = [v[0] - dt / rho0 * g[0], v[1] - dt / rho0 * g[1]];
+                *a = [(v[0] - uo[0]) / dt, (v[1] - uo[1]) / dt];
+            });
+        lap(&mut clock, &mut self.timing.integration);
+        Ok(())
+    }
+
     /// Fluid particles inside a wall, an obstacle or a body now.
     pub fn penetrations(&self) -> usize {
         let p = &self.particles;
@@ -795,7 +926,7 @@ impl Simulation {
                 p.kind[i] == Kind::Fluid
                     && (self.geometry.is_penetrating(p.pos[i])
                         || (in_any_box(&boxes, p.pos[i])
-                            && self.bodies.inside(p.pos[i], 3.0 * dx).is_some()))
+                            && self.bodies.enclosing(p.pos[i]).is_some()))
             })
             .count()
     }
@@ -926,6 +1057,11 @@ impl Simulation {
         }
     }
 }
+
+/// How far from a body (bounding box, in spacings) the passes near the
+/// bodies reach: the MLS support of the transfer to the grid (3 dx) and one
+/// spacing more.
+pub const BODY_PASS_REACH_OVER_DX: f64 = 4.0;
 
 /// Kernel summation density Σ m W of a particle inside a full square lattice
 /// of spacing `dx` and density `rho0` (the ρ0 of the density-invariant term:

@@ -28,13 +28,15 @@ pub struct PhaseTimes {
     pub integration: f64,
     /// Particle shifting.
     pub shifting: f64,
+    /// The force of the fluid on the bodies.
+    pub body_forces: f64,
     /// Divergence and energy diagnostics.
     pub diagnostics: f64,
 }
 
 impl PhaseTimes {
     /// Every phase with its name, in step order.
-    pub fn entries(&self) -> [(&'static str, f64); 12] {
+    pub fn entries(&self) -> [(&'static str, f64); 13] {
         [
             ("neighbours", self.neighbours),
             ("renormalisation", self.renormalisation),
@@ -47,6 +49,7 @@ impl PhaseTimes {
             ("g2p", self.g2p),
             ("integration", self.integration),
             ("shifting", self.shifting),
+            ("body_forces", self.body_forces),
             ("diagnostics", self.diagnostics),
         ]
     }

@@ -21,10 +21,12 @@
 
 pub mod cavity;
 pub mod centerlines;
+pub mod drag;
 pub mod forces;
 pub mod ghia;
 pub mod history;
 pub mod observer;
+pub mod oscillation;
 pub mod particle_frames;
 pub mod snapshots;
 pub mod stream;
@@ -39,24 +41,39 @@ use ghia::GhiaReference;
 use protocol::config::SceneConfig;
 use std::path::Path;
 
+/// The references a run compares with, loaded before its first step.
+#[derive(Debug, Clone, Default)]
+pub struct References {
+    /// Ghia et al.'s tables for a single-lid cavity.
+    pub ghia: Option<GhiaReference>,
+    /// A drag history for each body of the scene (Koumoutsakos & Leonard
+    /// for an impulsively started cylinder), None where there is none.
+    pub drag: Vec<Option<drag::DragReference>>,
+    /// The potential-flow added mass of each oscillating cylinder, None
+    /// where there is none.
+    pub added_mass: Vec<Option<oscillation::AddedMassReference>>,
+}
+
 /// The outputs of a run of `config` into `out_dir`, in the order of their
-/// files in `summary.json`; `reference` is the Ghia table of a single-lid cavity.
-pub fn for_scene(
-    config: &SceneConfig,
-    out_dir: &Path,
-    reference: Option<GhiaReference>,
-) -> Outputs {
+/// files in `summary.json`, comparing with `references`.
+pub fn for_scene(config: &SceneConfig, out_dir: &Path, references: References) -> Outputs {
     let mut list: Vec<Box<dyn Output>> = vec![
         Box::new(time_steps::TimeSteps::default()),
         Box::new(history::KineticEnergy::new(config, out_dir)),
     ];
     if !config.bodies.is_empty() {
         list.push(Box::new(forces::BodyForces::new(config, out_dir)));
+        if let Some(drag) = drag::Drag::new(config, out_dir, references.drag) {
+            list.push(Box::new(drag));
+        }
+        if let Some(fit) = oscillation::Oscillation::new(config, out_dir, references.added_mass) {
+            list.push(Box::new(fit));
+        }
         list.push(Box::new(swimming::Swimming::new(config, out_dir)));
     }
     list.push(Box::new(snapshots::Snapshots::new(config, out_dir)));
     if config.is_cavity() {
-        list.push(Box::new(cavity::Cavity::new(out_dir, reference)));
+        list.push(Box::new(cavity::Cavity::new(out_dir, references.ghia)));
     }
     if config.output.vtk_interval > 0.0 {
         list.push(Box::new(vtk::VtkFrames::new(config, out_dir)));

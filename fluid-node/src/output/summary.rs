@@ -58,6 +58,11 @@ pub struct Summary {
     /// What the coupling with the bodies and the log cost and saw.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub coupling: Option<CouplingStats>,
+    /// The drag of each translating body (see `drag.csv`).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub drag: Vec<DragSummary>,
+    /// The force fit of each oscillating body.
+    pub oscillation: Vec<OscillationSummary>,
     /// The speed each free swimmer reached (see `body_motion.csv`).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub swimming: Vec<SwimmerSummary>,
@@ -66,6 +71,67 @@ pub struct Summary {
     /// does not exist for this case, an output that failed).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub notes: Vec<String>,
+}
+
+/// The drag coefficient of a translating body over the run (t_r = U t / R).
+#[derive(Debug, Clone, Serialize)]
+pub struct DragSummary {
+    pub body: String,
+    /// U D / ν.
+    pub reynolds: f64,
+    /// D, the width across the motion.
+    pub frontal_width: f64,
+    /// D over the tank's width across the motion.
+    pub blockage: f64,
+    /// t_r reached.
+    pub t_r_end: f64,
+    /// Mean C_D over t_r ∈ [1, 5] (what of it the run covers).
+    pub cd_mean_t_r_1_5: Option<f64>,
+    /// Mean C_D over t_r ≥ 1.
+    pub cd_mean_t_r_from_1: Option<f64>,
+    /// For t_r ≥ 1: the RMS of C_D about its running mean over one time unit
+    /// R/U (t_r ± 1/2), over that mean: the step-to-step scatter.
+    pub scatter_about_running_mean: Option<f64>,
+    /// The reference curve compared with (a table of `data/`).
+    pub reference: Option<String>,
+    /// Mean of |C_D − C_D,ref| / C_D,ref over t_r ∈ [1, 5], once the run reached t_r = 5.
+    pub mean_relative_error_t_r_1_5: Option<f64>,
+}
+
+/// The fit F·ê = −m_a a − c u + F0 of an oscillating body's force over the
+/// whole periods after the first, against potential flow plus Stokes.
+#[derive(Debug, Clone, Serialize)]
+pub struct OscillationSummary {
+    pub body: String,
+    /// T.
+    pub period: f64,
+    /// Keulegan–Carpenter number U_max T / D (cylinders).
+    pub keulegan_carpenter: Option<f64>,
+    /// Stokes's frequency parameter β = D²/(ν T) (cylinders).
+    pub beta: Option<f64>,
+    /// Whole periods in the fit (none before t = 2T).
+    pub periods_fitted: usize,
+    /// m_a, c, F0 of the fit.
+    pub added_mass: Option<f64>,
+    /// C_a = m_a / (ρ A).
+    pub ca: Option<f64>,
+    pub damping: Option<f64>,
+    pub offset: Option<f64>,
+    /// The share of the force's variance the fit explains.
+    pub r_squared: Option<f64>,
+    /// RMS of force − fit.
+    pub residual_rms: Option<f64>,
+    /// Amplitude of the fitted force, |d| ω √(m_a² ω² + c²).
+    pub model_amplitude: Option<f64>,
+    /// Largest |F_{n+1} − F_n| in the fit's window.
+    pub max_step_jump: Option<f64>,
+    /// The table of the potential-flow C_a.
+    pub reference: Option<String>,
+    pub ca_potential: Option<f64>,
+    /// 4 (πβ)^−½ + (πβ)^−3/2 (Stokes 1851, Wang 1968).
+    pub ca_stokes_correction: Option<f64>,
+    /// (C_a − (C_a,potential + correction)) / that.
+    pub ca_relative_error: Option<f64>,
 }
 
 /// Particle counts.
@@ -188,6 +254,8 @@ impl Summary {
             sound_speed: None,
             timing: PhaseTimes::default(),
             coupling: None,
+            drag: Vec::new(),
+            oscillation: Vec::new(),
             swimming: Vec::new(),
             outputs: Vec::new(),
             notes: Vec::new(),

@@ -48,6 +48,10 @@ pub fn steps() -> Vec<Step> {
                 fy: awkward(n, 1),
                 torque: -0.5,
                 power: if n == 0 { f64::NAN } else { 0.1 * n as f64 },
+                fx_pressure: awkward(n, 3),
+                fy_pressure: awkward(n, 4),
+                fx_viscous: awkward(n, 2) - awkward(n, 3),
+                fy_viscous: f64::NAN,
             };
             let positions: Vec<[f64; 2]> = (0..4).map(|i| [awkward(n, i), 0.5]).collect();
             let last = n + 1 == STEPS;
