@@ -13,15 +13,16 @@
 //! exact for every field in the span of the basis and needs no weight
 //! derivatives.
 //!
-//! Everything here works on fixed-size `nalgebra` matrices: a fit allocates
-//! nothing, so it can be called for every target of a particle set from rayon
-//! threads. [`fluid_mls`] fits a particle field over the fluid particles
-//! around a point: the FEM nodes' values, the pressure at a body's surface
-//! samples, the velocity probes of `sampling`.
+//! A fit keeps the 15 distinct weighted moments of A and solves with a
+//! Cholesky factorisation on the stack: it allocates nothing, so it can be
+//! called for every target of a particle set from rayon threads.
+//! [`fit_batch`] fits a particle field at a few points at once straight from
+//! the cell list (the FEM nodes' divergence); [`fluid_mls`] fits one over the
+//! fluid particles around a point (the wall flux, the pressure at a body's
+//! surface samples, the velocity probes of `sampling`).
 
 use crate::neighbours::CellList;
 use crate::particles::{Kind, Particles};
-use nalgebra::{Cholesky, SMatrix, SVector};
 
 /// Default for [`MlsSettings::min_reciprocal_condition`].
 ///
@@ -141,6 +142,7 @@ impl MlsFallbackCounts {
 /// w(q) = 1 − 6q² + 8q³ − 3q⁴ = (1 − q)³ (1 + 3q) for 0 ≤ q < 1, else 0.
 ///
 /// w(0) = 1, w(1) = w'(1) = w''(1) = 0, and w'(q) = −12 q (1 − q)² ≤ 0.
+#[inline(always)]
 pub fn quartic_spline_weight(q: f64) -> f64 {
     if (0.0..1.0).contains(&q) {
         let one_minus_q = 1.0 - q;
@@ -150,18 +152,127 @@ pub fn quartic_spline_weight(q: f64) -> f64 {
     }
 }
 
+/// Monomials of degree ≤ 4 whose weighted sums are the entries of the
+/// quadratic moment matrix: [1, x, y, x², xy, y², x³, x²y, xy², y³, x⁴, x³y,
+/// x²y², xy³, y⁴] (15 sums for the 36 entries of the symmetric 6 × 6 A).
+const MOMENTS: usize = 15;
+
+/// A_ij = Σ w P_i P_j as an index into the moment sums.
+const MOMENT_OF: [[usize; QUADRATIC_TERMS]; QUADRATIC_TERMS] = [
+    [0, 1, 2, 3, 4, 5],
+    [1, 3, 4, 6, 7, 8],
+    [2, 4, 5, 7, 8, 9],
+    [3, 6, 7, 10, 11, 12],
+    [4, 7, 8, 11, 12, 13],
+    [5, 8, 9, 12, 13, 14],
+];
+
+/// The sums of one source, w P_i P_j for the 15 moments and w P u for the 6
+/// right-hand sides, from its scaled offset (x, y), weight w and value u.
+#[inline(always)]
+fn source_terms(x: f64, y: f64, w: f64, u: f64) -> ([f64; MOMENTS], [f64; QUADRATIC_TERMS]) {
+    let (wx, wy) = (w * x, w * y);
+    let (wxx, wxy, wyy) = (wx * x, wx * y, wy * y);
+    let (wxxx, wxxy, wxyy, wyyy) = (wxx * x, wxx * y, wxy * y, wyy * y);
+    (
+        [
+            w,
+            wx,
+            wy,
+            wxx,
+            wxy,
+            wyy,
+            wxxx,
+            wxxy,
+            wxyy,
+            wyyy,
+            wxxx * x,
+            wxxx * y,
+            wxxy * y,
+            wxyy * y,
+            wyyy * y,
+        ],
+        [u * w, u * wx, u * wy, u * wxx, u * wxy, u * wyy],
+    )
+}
+
+/// Σ w P Pᵀ (as its 15 distinct moments) and Σ w P u over the sources with
+/// positive weight, and how many there were.
+#[derive(Debug, Clone, Copy, Default)]
+struct MomentSums {
+    moments: [f64; MOMENTS],
+    weighted_values: [f64; QUADRATIC_TERMS],
+    weighted_sources: usize,
+}
+
+/// Fits the richest well-conditioned basis to each of `L` sets of sums:
+/// quadratic, else linear, else the Shepard mean; `None` where no source had
+/// positive weight. The quadratic systems are solved side by side, one per
+/// lane of each instruction; each lane does the arithmetic of a fit alone.
+#[inline(always)]
+fn fit_sums<const L: usize>(
+    sums: &[MomentSums; L],
+    min_rcond: f64,
+    inv_radius: f64,
+) -> [Option<MlsFit>; L] {
+    let polynomial = |a0: f64, ax: f64, ay: f64, basis| MlsFit {
+        value: a0,
+        gradient: [ax * inv_radius, ay * inv_radius],
+        basis,
+    };
+    // Plain loops rather than array::from_fn: closures are not inlined into
+    // a caller compiled for AVX2, and would run without it.
+    let mut a = [[[0.0; L]; QUADRATIC_TERMS]; QUADRATIC_TERMS];
+    let mut b = [[0.0; L]; QUADRATIC_TERMS];
+    for (s, m) in sums.iter().enumerate() {
+        for i in 0..QUADRATIC_TERMS {
+            for j in 0..QUADRATIC_TERMS {
+                a[i][j][s] = m.moments[MOMENT_OF[i][j]];
+            }
+            b[i][s] = m.weighted_values[i];
+        }
+    }
+    let (a, solved) = solve_if_well_conditioned(&a, &b, min_rcond);
+    let mut fits = [None; L];
+    for (s, (m, fit)) in sums.iter().zip(&mut fits).enumerate() {
+        if m.weighted_sources == 0 {
+            continue;
+        }
+        if m.weighted_sources >= QUADRATIC_TERMS && solved[s] {
+            *fit = Some(polynomial(a[0][s], a[1][s], a[2][s], MlsBasis::Quadratic));
+            continue;
+        }
+        if m.weighted_sources >= LINEAR_TERMS {
+            let mut a = [[[0.0]; LINEAR_TERMS]; LINEAR_TERMS];
+            let mut b = [[0.0]; LINEAR_TERMS];
+            for i in 0..LINEAR_TERMS {
+                for j in 0..LINEAR_TERMS {
+                    a[i][j] = [m.moments[MOMENT_OF[i][j]]];
+                }
+                b[i] = [m.weighted_values[i]];
+            }
+            let (a, solved) = solve_if_well_conditioned(&a, &b, min_rcond);
+            if solved[0] {
+                *fit = Some(polynomial(a[0][0], a[1][0], a[2][0], MlsBasis::Linear));
+                continue;
+            }
+        }
+        *fit = Some(MlsFit {
+            value: m.weighted_values[0] / m.moments[0],
+            gradient: [0.0, 0.0],
+            basis: MlsBasis::Shepard,
+        });
+    }
+    fits
+}
+
 /// Weighted moment sums of one MLS fit, accumulated source by source, so that
 /// a caller walking a neighbour structure needs no temporary arrays.
 #[derive(Debug, Clone)]
 pub struct MlsAccumulator {
     settings: MlsSettings,
     inv_radius: f64,
-    /// A = Σ w P Pᵀ for the quadratic basis; its leading 3 × 3 block is the
-    /// linear moment matrix and its (0, 0) entry Σ w.
-    moments: SMatrix<f64, QUADRATIC_TERMS, QUADRATIC_TERMS>,
-    /// Σ w P u; its leading entries are the linear right-hand side and Σ w u.
-    weighted_values: SVector<f64, QUADRATIC_TERMS>,
-    weighted_sources: usize,
+    sums: MomentSums,
 }
 
 impl MlsAccumulator {
@@ -170,9 +281,7 @@ impl MlsAccumulator {
         Self {
             settings: *settings,
             inv_radius: 1.0 / settings.radius,
-            moments: SMatrix::zeros(),
-            weighted_values: SVector::zeros(),
-            weighted_sources: 0,
+            sums: MomentSums::default(),
         }
     }
 
@@ -184,73 +293,270 @@ impl MlsAccumulator {
         let y = offset[1] * self.inv_radius;
         let weight = quartic_spline_weight((x * x + y * y).sqrt());
         if weight > 0.0 {
-            let basis = SVector::<f64, QUADRATIC_TERMS>::new(1.0, x, y, x * x, x * y, y * y);
-            self.moments.ger(weight, &basis, &basis, 1.0);
-            self.weighted_values.axpy(weight * value, &basis, 1.0);
-            self.weighted_sources += 1;
+            let (moments, weighted) = source_terms(x, y, weight, value);
+            let s = &mut self.sums;
+            for (sum, term) in s.moments.iter_mut().zip(moments) {
+                *sum += term;
+            }
+            for (sum, term) in s.weighted_values.iter_mut().zip(weighted) {
+                *sum += term;
+            }
+            s.weighted_sources += 1;
         }
     }
 
     /// Number of sources with positive weight added so far.
     pub fn weighted_sources(&self) -> usize {
-        self.weighted_sources
+        self.sums.weighted_sources
     }
 
     /// Fits the richest well-conditioned basis: quadratic, else linear, else
     /// the Shepard mean; `None` if no source had positive weight.
     pub fn fit(&self) -> Option<MlsFit> {
-        if self.weighted_sources == 0 {
-            return None;
-        }
-        let min_rcond = self.settings.min_reciprocal_condition;
-        if self.weighted_sources >= QUADRATIC_TERMS
-            && let Some(a) =
-                solve_if_well_conditioned(self.moments, self.weighted_values, min_rcond)
-        {
-            return Some(self.polynomial_fit(a[0], a[1], a[2], MlsBasis::Quadratic));
-        }
-        if self.weighted_sources >= LINEAR_TERMS {
-            let moments = self
-                .moments
-                .fixed_view::<LINEAR_TERMS, LINEAR_TERMS>(0, 0)
-                .into_owned();
-            let weighted_values = self
-                .weighted_values
-                .fixed_rows::<LINEAR_TERMS>(0)
-                .into_owned();
-            if let Some(a) = solve_if_well_conditioned(moments, weighted_values, min_rcond) {
-                return Some(self.polynomial_fit(a[0], a[1], a[2], MlsBasis::Linear));
-            }
-        }
-        Some(MlsFit {
-            value: self.weighted_values[0] / self.moments[(0, 0)],
-            gradient: [0.0, 0.0],
-            basis: MlsBasis::Shepard,
-        })
-    }
-
-    /// Value and diffuse gradient from the constant and linear coefficients of
-    /// the scaled local polynomial.
-    fn polynomial_fit(&self, a0: f64, ax: f64, ay: f64, basis: MlsBasis) -> MlsFit {
-        MlsFit {
-            value: a0,
-            gradient: [ax * self.inv_radius, ay * self.inv_radius],
-            basis,
-        }
+        let [fit] = fit_sums(
+            &[self.sums],
+            self.settings.min_reciprocal_condition,
+            self.inv_radius,
+        );
+        fit
     }
 }
 
-/// Solves A a = b for a symmetric positive definite A, or `None` if A is not
-/// numerically positive definite or 1 / (tr A · tr A⁻¹) < `min_rcond`.
-fn solve_if_well_conditioned<const N: usize>(
-    moments: SMatrix<f64, N, N>,
-    rhs: SVector<f64, N>,
+/// Solves A a = b for `L` symmetric positive definite N × N
+/// systems at once, lane l of every entry belonging to the l-th (the lower
+/// triangle of A is read). A lane's flag is false where its A is not
+/// numerically positive definite or 1 / (tr A · tr A⁻¹) < `min_rcond`; its
+/// solution is then meaningless. A = L Lᵀ by Cholesky; tr A⁻¹ is the squared
+/// Frobenius norm of L⁻¹, since A⁻¹ = L⁻ᵀ L⁻¹.
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // the textbook's indices read clearer
+fn solve_if_well_conditioned<const N: usize, const L: usize>(
+    a: &[[[f64; L]; N]; N],
+    b: &[[f64; L]; N],
     min_rcond: f64,
-) -> Option<SVector<f64, N>> {
-    let trace = moments.trace();
-    let cholesky = Cholesky::new(moments)?;
-    let rcond = 1.0 / (trace * cholesky.inverse().trace());
-    (rcond >= min_rcond).then(|| cholesky.solve(&rhs))
+) -> ([[f64; L]; N], [bool; L]) {
+    let mut l = [[[0.0; L]; N]; N];
+    let mut inv_diag = [[0.0; L]; N];
+    let mut positive = [true; L];
+    for j in 0..N {
+        let mut d = a[j][j];
+        for k in 0..j {
+            for s in 0..L {
+                d[s] -= l[j][k][s] * l[j][k][s];
+            }
+        }
+        for s in 0..L {
+            positive[s] &= d[s] > 0.0;
+            inv_diag[j][s] = 1.0 / d[s].sqrt();
+        }
+        for i in j + 1..N {
+            let mut t = a[i][j];
+            for k in 0..j {
+                for s in 0..L {
+                    t[s] -= l[i][k][s] * l[j][k][s];
+                }
+            }
+            for s in 0..L {
+                l[i][j][s] = t[s] * inv_diag[j][s];
+            }
+        }
+    }
+    // ‖L⁻¹‖²_F, column by column of L⁻¹ (forward substitution of eⱼ).
+    let mut trace_inverse = [0.0; L];
+    for j in 0..N {
+        let mut column = [[0.0; L]; N];
+        column[j] = inv_diag[j];
+        for s in 0..L {
+            trace_inverse[s] += column[j][s] * column[j][s];
+        }
+        for i in j + 1..N {
+            let mut t = [0.0; L];
+            for k in j..i {
+                for s in 0..L {
+                    t[s] += l[i][k][s] * column[k][s];
+                }
+            }
+            for s in 0..L {
+                column[i][s] = -t[s] * inv_diag[i][s];
+                trace_inverse[s] += column[i][s] * column[i][s];
+            }
+        }
+    }
+    let mut solved = positive;
+    for s in 0..L {
+        let mut trace = 0.0;
+        for i in 0..N {
+            trace += a[i][i][s];
+        }
+        solved[s] &= 1.0 / (trace * trace_inverse[s]) >= min_rcond;
+    }
+    // L y = b, then Lᵀ a = y.
+    let mut y = [[0.0; L]; N];
+    for i in 0..N {
+        let mut t = b[i];
+        for k in 0..i {
+            for s in 0..L {
+                t[s] -= l[i][k][s] * y[k][s];
+            }
+        }
+        for s in 0..L {
+            y[i][s] = t[s] * inv_diag[i][s];
+        }
+    }
+    let mut x = [[0.0; L]; N];
+    for i in (0..N).rev() {
+        let mut t = y[i];
+        for k in i + 1..N {
+            for s in 0..L {
+                t[s] -= l[k][i][s] * x[k][s];
+            }
+        }
+        for s in 0..L {
+            x[i][s] = t[s] * inv_diag[i][s];
+        }
+    }
+    (x, solved)
+}
+
+/// Sources gathered per block of [`fit_batch`] before their weights and
+/// moments are evaluated together.
+const SOURCE_BLOCK: usize = 64;
+
+/// Lanes of the moment sums in [`fit_batch`] (four doubles to an AVX2
+/// register).
+const LANES: usize = 4;
+
+/// Targets of one [`fit_batch`], whose moment matrices are factored side by
+/// side.
+pub const FIT_BATCH: usize = 4;
+
+/// Moment sums kept in [`LANES`] partial sums, source k going to lane k mod
+/// [`LANES`], so that the compiler evaluates four sources per instruction.
+/// The lanes are added in a fixed order at the end: the result depends on
+/// the order of the sources only, not on the machine or the thread count.
+struct MomentLanes {
+    moments: [[f64; LANES]; MOMENTS],
+    weighted_values: [[f64; LANES]; QUADRATIC_TERMS],
+    weighted_sources: [usize; LANES],
+}
+
+impl MomentLanes {
+    fn new() -> Self {
+        Self {
+            moments: [[0.0; LANES]; MOMENTS],
+            weighted_values: [[0.0; LANES]; QUADRATIC_TERMS],
+            weighted_sources: [0; LANES],
+        }
+    }
+
+    /// Adds the sources at offsets (`dx`, `dy`) (physical, source − target)
+    /// with values `u`, a whole number of lane groups; padding sources lie
+    /// outside the support.
+    #[inline(always)]
+    fn add_block(&mut self, dx: &[f64], dy: &[f64], u: &[f64], inv_radius: f64) {
+        for ((dx, dy), u) in dx
+            .chunks_exact(LANES)
+            .zip(dy.chunks_exact(LANES))
+            .zip(u.chunks_exact(LANES))
+        {
+            for lane in 0..LANES {
+                let x = dx[lane] * inv_radius;
+                let y = dy[lane] * inv_radius;
+                let w = quartic_spline_weight((x * x + y * y).sqrt());
+                let (moments, weighted) = source_terms(x, y, w, u[lane]);
+                for (sum, term) in self.moments.iter_mut().zip(moments) {
+                    sum[lane] += term;
+                }
+                for (sum, term) in self.weighted_values.iter_mut().zip(weighted) {
+                    sum[lane] += term;
+                }
+                self.weighted_sources[lane] += (w > 0.0) as usize;
+            }
+        }
+    }
+
+    /// The lanes summed: (l0 + l1) + (l2 + l3).
+    fn total(&self) -> MomentSums {
+        let mut sums = MomentSums::default();
+        for (sum, l) in sums.moments.iter_mut().zip(&self.moments) {
+            *sum = (l[0] + l[1]) + (l[2] + l[3]);
+        }
+        for (sum, l) in sums.weighted_values.iter_mut().zip(&self.weighted_values) {
+            *sum = (l[0] + l[1]) + (l[2] + l[3]);
+        }
+        sums.weighted_sources = self.weighted_sources.iter().sum();
+        sums
+    }
+}
+
+/// The moment sums at `x` over the particles within `radius`, binned in
+/// `cells` at the positions `pos` (a non-finite position takes no part),
+/// particle j carrying `value[j]`. Candidates are filtered run by run of the
+/// cell list into blocks, and each block's weights and moments are evaluated
+/// four sources at a time.
+#[inline(always)]
+fn moments_over_particles(
+    cells: &CellList,
+    pos: &[[f64; 2]],
+    value: &[f64],
+    radius: f64,
+    x: [f64; 2],
+) -> MomentSums {
+    let inv_radius = 1.0 / radius;
+    let r2max = radius * radius;
+    let mut lanes = MomentLanes::new();
+    // One block of sources; the padding lies outside the support (scaled
+    // offset (2, 0): zero weight, zero terms).
+    let mut dx = [2.0 * radius; SOURCE_BLOCK];
+    let mut dy = [0.0; SOURCE_BLOCK];
+    let mut u = [0.0; SOURCE_BLOCK];
+    let mut kept = 0;
+    cells.for_each_run_within(x, radius, |first, end, shift| {
+        for (p, &v) in pos[first..end].iter().zip(&value[first..end]) {
+            let o = [(p[0] + shift[0]) - x[0], (p[1] + shift[1]) - x[1]];
+            // Every candidate written, kept by advancing only when inside.
+            dx[kept] = o[0];
+            dy[kept] = o[1];
+            u[kept] = v;
+            kept += (o[0] * o[0] + o[1] * o[1] < r2max) as usize;
+            if kept == SOURCE_BLOCK {
+                lanes.add_block(&dx, &dy, &u, inv_radius);
+                kept = 0;
+            }
+        }
+    });
+    let padded = kept.div_ceil(LANES) * LANES;
+    dx[kept..padded].fill(2.0 * radius);
+    dy[kept..padded].fill(0.0);
+    u[kept..padded].fill(0.0);
+    lanes.add_block(&dx[..padded], &dy[..padded], &u[..padded], inv_radius);
+    lanes.total()
+}
+
+/// MLS fits at up to [`FIT_BATCH`] `targets` over the particles within
+/// `settings.radius`, binned in `cells` at the positions `pos` (a particle
+/// with a non-finite position takes no part), particle j carrying `value[j]`;
+/// entry k is the fit at `targets[k]`, `None` beyond them. The same fit as
+/// adding those particles in cell order to an [`MlsAccumulator`], up to the
+/// order of the sums.
+#[inline(always)]
+pub fn fit_batch(
+    cells: &CellList,
+    pos: &[[f64; 2]],
+    value: &[f64],
+    settings: &MlsSettings,
+    targets: &[[f64; 2]],
+) -> [Option<MlsFit>; FIT_BATCH] {
+    assert!(targets.len() <= FIT_BATCH, "at most {FIT_BATCH} targets");
+    let mut sums = [MomentSums::default(); FIT_BATCH];
+    for (s, &x) in sums.iter_mut().zip(targets) {
+        *s = moments_over_particles(cells, pos, value, settings.radius, x);
+    }
+    fit_sums(
+        &sums,
+        settings.min_reciprocal_condition,
+        1.0 / settings.radius,
+    )
 }
 
 /// MLS fit at a target from sources at `offsets` (source position − target
@@ -469,6 +775,42 @@ pub(crate) mod tests {
             mls_fit(&[[0.1, 0.0]], &[1.0], &MlsSettings::with_radius(0.0)),
             None
         );
+    }
+
+    #[test]
+    fn batched_fits_from_the_cell_list_equal_single_fits_up_to_rounding() {
+        // Random particles binned in a cell list, every fifth one at infinity
+        // (taking no part); targets in the middle, near a side and at a corner
+        // (full and cut supports).
+        let mut rng = TestRng::new(11);
+        let n = 4000;
+        let mut pos: Vec<[f64; 2]> = (0..n).map(|_| [rng.uniform(), rng.uniform()]).collect();
+        let value: Vec<f64> = pos
+            .iter()
+            .map(|p| (3.0 * p[0]).sin() + p[1] * p[1])
+            .collect();
+        let mut cells = CellList::new([0.0, 0.0], [1.0, 1.0], 0.04, [None, None]);
+        let order = cells.sort_order(&pos).to_vec();
+        pos = order.iter().map(|&o| pos[o as usize]).collect();
+        let value: Vec<f64> = order.iter().map(|&o| value[o as usize]).collect();
+        for p in pos.iter_mut().step_by(5) {
+            *p = [f64::INFINITY; 2];
+        }
+        let settings = MlsSettings::with_radius(0.05);
+        let targets = [[0.5, 0.5], [0.3, 0.001], [0.0, 0.0]];
+        let batch = fit_batch(&cells, &pos, &value, &settings, &targets);
+        assert_eq!(batch[3], None);
+        for (x, fit) in targets.iter().zip(batch) {
+            let mut single = MlsAccumulator::new(&settings);
+            for (p, &v) in pos.iter().zip(&value) {
+                if p[0].is_finite() {
+                    single.add([p[0] - x[0], p[1] - x[1]], v);
+                }
+            }
+            let (fit, single) = (fit.unwrap(), single.fit().unwrap());
+            assert_eq!(fit.basis, single.basis, "at {x:?}");
+            assert!((fit.value - single.value).abs() < 1e-12, "at {x:?}");
+        }
     }
 
     #[test]

@@ -317,11 +317,35 @@ impl CellList {
     }
 
     /// Calls `f(j, r)` for every particle j with |x − r_j| < radius, for any
-    /// radius (covers as many cells as needed); r = x − r_j. On a periodic axis
-    /// the radius must stay below half the period.
+    /// radius (covers as many cells as needed), in cell order; r = x − r_j. On
+    /// a periodic axis the radius must stay below half the period.
+    #[inline(always)]
     pub fn for_each_within<F: FnMut(usize, [f64; 2])>(
         &self,
         pos: &[[f64; 2]],
+        x: [f64; 2],
+        radius: f64,
+        mut f: F,
+    ) {
+        let r2max = radius * radius;
+        self.for_each_run_within(x, radius, |first, end, shift| {
+            for (k, p) in pos[first..end].iter().enumerate() {
+                let r = [x[0] - (p[0] + shift[0]), x[1] - (p[1] + shift[1])];
+                if r[0] * r[0] + r[1] * r[1] < r2max {
+                    f(first + k, r);
+                }
+            }
+        });
+    }
+
+    /// Calls `f(first, end, shift)` for runs of consecutive particles
+    /// `first..end` that hold, in cell order, every particle within `radius`
+    /// of `x` (and others near it): in each row of cells, the cells that the
+    /// disc reaches, with the shift that brings a periodic image next to `x`.
+    /// On a periodic axis the radius must stay below half the period.
+    #[inline(always)]
+    pub fn for_each_run_within<F: FnMut(usize, usize, [f64; 2])>(
+        &self,
         x: [f64; 2],
         radius: f64,
         mut f: F,
@@ -336,37 +360,78 @@ impl CellList {
                 "search radius {radius} too large for periodic axis {a}"
             );
         }
-        let (cx, cy) = self.cell_of(x);
-        let r2max = radius * radius;
-        for dy in -reach[1]..=reach[1] {
-            let mut row = cy as isize + dy;
-            let mut sy = 0.0;
-            if row < 0 || row >= self.n[1] as isize {
-                match self.period[1] {
-                    Some(l) => {
-                        sy = if row < 0 { -l } else { l };
-                        row = row.rem_euclid(self.n[1] as isize);
-                    }
-                    None => continue,
-                }
+        let (nx, ny) = (self.n[0] as isize, self.n[1] as isize);
+        // Cell index of a coordinate along an axis, before clamping: cell_of
+        // is this clamped to the grid, and both are monotone in the coordinate.
+        let index = |a: usize, u: f64| ((u - self.origin[a]) / self.cell[a]).floor() as isize;
+        // Bands (rows or columns) from u − radius to u + radius: on a bounded
+        // axis clamped as cell_of clamps (so particles binned into an edge
+        // band from outside the grid are found), on a periodic one about the
+        // band of u, to be wrapped.
+        let bands = |a: usize, n: isize| match self.period[a] {
+            None => (
+                index(a, x[a] - radius).clamp(0, n - 1),
+                index(a, x[a] + radius).clamp(0, n - 1),
+            ),
+            Some(_) => {
+                let c = index(a, x[a]).clamp(0, n - 1);
+                (c - reach[a], c + reach[a])
             }
-            for dx in -reach[0]..=reach[0] {
-                let mut col = cx as isize + dx;
-                let mut sx = 0.0;
-                if col < 0 || col >= self.n[0] as isize {
-                    match self.period[0] {
-                        Some(l) => {
-                            sx = if col < 0 { -l } else { l };
-                            col = col.rem_euclid(self.n[0] as isize);
-                        }
-                        None => continue,
-                    }
+        };
+        // A hair of slack on the trimming, against the rounding of the band
+        // edges; the caller's distance test is exact.
+        let slack = 1e-9 * (self.cell[0] + self.cell[1]);
+        let r2max = radius * radius;
+        let (row_first, row_last) = bands(1, ny);
+        for band in row_first..=row_last {
+            let (row, sy) = match self.period[1] {
+                Some(l) if band < 0 => (band + ny, -l),
+                Some(l) if band >= ny => (band - ny, l),
+                _ => (band, 0.0),
+            };
+            // Distance from x to the band (the edge rows of a bounded axis
+            // reach to infinity: cell_of clamps into them).
+            let lo = self.origin[1] + band as f64 * self.cell[1];
+            let hi = lo + self.cell[1];
+            let bounded = self.period[1].is_none();
+            let gap = if x[1] < lo && !(bounded && row == 0) {
+                lo - x[1]
+            } else if x[1] > hi && !(bounded && row == ny - 1) {
+                x[1] - hi
+            } else {
+                0.0
+            };
+            let gap = (gap - slack).max(0.0);
+            if gap * gap >= r2max {
+                continue;
+            }
+            // Columns whose cells the disc reaches in this band.
+            let half = (r2max - gap * gap).sqrt() + slack;
+            let base = row as usize * self.n[0];
+            match self.period[0] {
+                None => {
+                    let first = index(0, x[0] - half).clamp(0, nx - 1) as usize;
+                    let last = index(0, x[0] + half).clamp(0, nx - 1) as usize;
+                    f(
+                        self.start[base + first] as usize,
+                        self.start[base + last + 1] as usize,
+                        [0.0, sy],
+                    );
                 }
-                let c = row as usize * self.n[0] + col as usize;
-                for j in self.start[c] as usize..self.start[c + 1] as usize {
-                    let r = [x[0] - (pos[j][0] + sx), x[1] - (pos[j][1] + sy)];
-                    if r[0] * r[0] + r[1] * r[1] < r2max {
-                        f(j, r);
+                Some(l) => {
+                    let c = index(0, x[0]).clamp(0, nx - 1);
+                    let first = index(0, x[0] - half).max(c - reach[0]);
+                    let last = index(0, x[0] + half).min(c + reach[0]);
+                    for col in first..=last {
+                        let (col, sx) = if col < 0 {
+                            (col + nx, -l)
+                        } else if col >= nx {
+                            (col - nx, l)
+                        } else {
+                            (col, 0.0)
+                        };
+                        let c = base + col as usize;
+                        f(self.start[c] as usize, self.start[c + 1] as usize, [sx, sy]);
                     }
                 }
             }

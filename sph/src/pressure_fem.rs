@@ -6,7 +6,8 @@ use crate::bodies::in_any_box;
 use crate::error::SimError;
 use crate::fem::{BoundaryEdge, PoissonSolver, Q8Grid, add_boundary_load};
 use crate::fem_internal::InternalNodeMls;
-use crate::mls::{MlsAccumulator, MlsFallbackCounts, MlsSettings, fluid_mls};
+use crate::mls::{FIT_BATCH, MlsFallbackCounts, MlsSettings, fit_batch, fluid_mls};
+use crate::neighbours::CellList;
 use crate::operators::Walls;
 use crate::particles::Kind;
 use crate::projection::{PoissonProjection, PressureStats, ProjectionInput};
@@ -24,6 +25,10 @@ pub struct FemPressure {
     nodes: Vec<[f64; 2]>,
     mls: MlsSettings,
     node_div: Vec<f64>,
+    /// The particles as sources of the MLS to the nodes: positions (wall
+    /// particles at infinity) and values.
+    source_pos: Vec<[f64; 2]>,
+    source_value: Vec<f64>,
     /// Boundary sides with the velocity of their wall, when the wall flux is imposed.
     wall_flux: Option<Vec<(BoundaryEdge, [f64; 2])>>,
     boundary_load: Vec<f64>,
@@ -94,6 +99,8 @@ impl FemPressure {
                 min_reciprocal_condition: config.pressure.mls_min_reciprocal_condition,
             },
             node_div: vec![0.0; n],
+            source_pos: Vec::new(),
+            source_value: Vec::new(),
             node_source: vec![0.0; n],
             node_p: vec![0.0; n],
             step_p: vec![0.0; n],
@@ -138,45 +145,105 @@ impl FemPressure {
 
     /// MLS of the particle divergence at every FEM node (thesis Step 4), or
     /// at the nodes inside the boxes of `region` (the others get 0).
-    /// Fluid particles carry their divergence; obstacle particles carry 0, the
-    /// divergence of a rigid (or solenoidal) body motion in the fictitious domain.
+    /// Fluid particles carry their divergence; obstacle and body particles
+    /// carry 0, the divergence of a rigid (or solenoidal) body motion in the
+    /// fictitious domain; wall particles take no part (their position is
+    /// made infinite in the fits' copy).
     fn particles_to_nodes(
         &mut self,
         input: &ProjectionInput,
         div: &[f64],
         region: Option<&[[[f64; 2]; 2]]>,
     ) {
-        let radius = self.mls.radius;
         let particles = input.particles;
-        let cells = input.cells;
-        let settings = &self.mls;
+        let n = particles.len();
+        self.source_pos.resize(n, [0.0; 2]);
+        self.source_value.resize(n, 0.0);
+        self.source_pos
+            .par_iter_mut()
+            .zip(self.source_value.par_iter_mut())
+            .enumerate()
+            .for_each(|(j, (x, v))| {
+                (*x, *v) = match particles.kind[j] {
+                    Kind::Fluid => (particles.pos[j], div[j]),
+                    Kind::Obstacle | Kind::Body => (particles.pos[j], 0.0),
+                    Kind::Wall => ([f64::INFINITY; 2], 0.0),
+                };
+            });
+        let sources = NodeSources {
+            cells: input.cells,
+            pos: &self.source_pos,
+            value: &self.source_value,
+            settings: &self.mls,
+            region,
+        };
         let counts = self
             .nodes
-            .par_iter()
-            .zip(self.node_div.par_iter_mut())
-            .map(|(&node, out)| {
-                if region.is_some_and(|boxes| !in_any_box(boxes, node)) {
-                    *out = 0.0;
-                    return MlsFallbackCounts::default();
-                }
-                let mut fit = MlsAccumulator::new(settings);
-                cells.for_each_within(&particles.pos, node, radius, |j, r| {
-                    let value = match particles.kind[j] {
-                        Kind::Fluid => div[j],
-                        // Rigid or undulating bodies: their motion is solenoidal.
-                        Kind::Obstacle | Kind::Body => 0.0,
-                        Kind::Wall => return,
-                    };
-                    fit.add([-r[0], -r[1]], value);
-                });
-                let fit = fit.fit();
-                *out = fit.map_or(0.0, |f| f.value);
-                let mut c = MlsFallbackCounts::default();
-                c.add(fit.map(|f| f.basis));
-                c
-            })
+            .par_chunks(FIT_BATCH)
+            .zip(self.node_div.par_chunks_mut(FIT_BATCH))
+            .map(|(nodes, out)| sources.fit(nodes, out))
             .reduce(MlsFallbackCounts::default, MlsFallbackCounts::merge);
         self.counts = self.counts.merge(counts);
+    }
+}
+
+/// The particles as sources of the MLS fits at the nodes, binned in `cells`
+/// at `pos` (wall particles at infinity), particle j carrying `value[j]`;
+/// only the nodes inside the boxes of `region` are fitted (when given).
+struct NodeSources<'a> {
+    cells: &'a CellList,
+    pos: &'a [[f64; 2]],
+    value: &'a [f64],
+    settings: &'a MlsSettings,
+    region: Option<&'a [[[f64; 2]; 2]]>,
+}
+
+impl NodeSources<'_> {
+    /// The fits at a batch of nodes into `out` (0 outside the region), and
+    /// their bases counted; compiled for AVX2 when the CPU has it (IEEE
+    /// arithmetic in the same order gives the same bits in any lane width).
+    fn fit(&self, nodes: &[[f64; 2]], out: &mut [f64]) -> MlsFallbackCounts {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            return unsafe { self.fit_avx2(nodes, out) };
+        }
+        self.fit_portable(nodes, out)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn fit_avx2(&self, nodes: &[[f64; 2]], out: &mut [f64]) -> MlsFallbackCounts {
+        self.fit_portable(nodes, out)
+    }
+
+    #[inline(always)]
+    fn fit_portable(&self, nodes: &[[f64; 2]], out: &mut [f64]) -> MlsFallbackCounts {
+        // The nodes of the batch in the region, and where their fits go.
+        let mut targets = [[0.0; 2]; FIT_BATCH];
+        let mut slots = [0; FIT_BATCH];
+        let mut inside = 0;
+        for (k, (&node, o)) in nodes.iter().zip(out.iter_mut()).enumerate() {
+            *o = 0.0;
+            if self.region.is_none_or(|boxes| in_any_box(boxes, node)) {
+                targets[inside] = node;
+                slots[inside] = k;
+                inside += 1;
+            }
+        }
+        let fits = fit_batch(
+            self.cells,
+            self.pos,
+            self.value,
+            self.settings,
+            &targets[..inside],
+        );
+        let mut counts = MlsFallbackCounts::default();
+        for (&k, fit) in slots[..inside].iter().zip(fits) {
+            out[k] = fit.map_or(0.0, |f| f.value);
+            counts.add(fit.map(|f| f.basis));
+        }
+        counts
     }
 }
 
