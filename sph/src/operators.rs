@@ -112,9 +112,24 @@ pub fn divergence_over<K: Kernel>(
     walls: Walls,
     out: &mut [f64],
 ) {
+    divergence_where(k, cells, particles, vel, renorm, walls, |_| true, out);
+}
+
+/// [`divergence_over`] at the fluid particles `at(i)` selects, 0 elsewhere.
+#[allow(clippy::too_many_arguments)]
+pub fn divergence_where<K: Kernel>(
+    k: &K,
+    cells: &CellList,
+    particles: &Particles,
+    vel: &[[f64; 2]],
+    renorm: &[Renorm],
+    walls: Walls,
+    at: impl Fn(usize) -> bool + Sync,
+    out: &mut [f64],
+) {
     out.par_iter_mut().enumerate().for_each(|(i, d)| {
         *d = 0.0;
-        if particles.kind[i] != Kind::Fluid {
+        if particles.kind[i] != Kind::Fluid || !at(i) {
             return;
         }
         let ui = vel[i];

@@ -850,20 +850,20 @@ impl Simulation {
             Walls::Included => &self.renorm,
             Walls::Excluded => &s.renorm_source,
         };
-        with_kernel!(self.kernel, |k| operators::divergence_over(
+        let near = |i: usize| in_any_box(&region, p.pos[i]);
+        with_kernel!(self.kernel, |k| operators::divergence_where(
             &k,
             &self.cells,
             p,
             &s.pass_u,
             renorm,
             walls,
+            near,
             &mut s.pass_div
         ));
         let target = &s.density_source;
         s.pass_div.par_iter_mut().enumerate().for_each(|(i, d)| {
-            if !in_any_box(&region, p.pos[i]) {
-                *d = 0.0;
-            } else if let Some(source) = target.get(i) {
+            if let Some(source) = target.get(i).filter(|_| near(i)) {
                 *d += source;
             }
         });
