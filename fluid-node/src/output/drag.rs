@@ -8,6 +8,7 @@
 //! error over t_r ∈ [1, 5] goes to `summary.json` `drag`.
 
 use super::observer::{Output, OutputError, RunContext, StepDone};
+use super::oscillation::AddedMassReference;
 use super::summary::{DragSummary, Summary};
 use anyhow::Context;
 use pictures::chart::{ChartSpec, Series, SeriesStyle, write_line_chart};
@@ -143,6 +144,8 @@ struct BodyDrag {
     /// The tank's width across the motion.
     across: f64,
     reference: Option<DragReference>,
+    /// m_a = C_a ρ A of potential flow at the start, if known.
+    added_mass: Option<f64>,
     /// (t, C_D, pressure part, viscous part).
     history: Vec<[f64; 4]>,
 }
@@ -155,7 +158,7 @@ impl BodyDrag {
     /// Mean, and RMS about the running mean over one R/U, of C_D for t_r ≥ 1,
     /// relative to that mean; mean over the compared window; the mean
     /// relative error against the reference over the window, if it is covered.
-    fn summary(&self, reynolds: f64) -> DragSummary {
+    fn summary(&self, reynolds: f64, density: f64) -> DragSummary {
         let points: Vec<(f64, f64)> = self
             .history
             .iter()
@@ -198,8 +201,24 @@ impl BodyDrag {
                 .collect();
             errors.iter().sum::<f64>() / errors.len().max(1) as f64
         });
+        // The impulse −∫F·û dt of the first steps over the potential-flow
+        // m_a U: 1 when the fluid answers the start in those steps.
+        let q = 0.5 * density * self.u * self.u * self.d;
+        let impulse = |steps: usize| {
+            self.added_mass.map(|m_a| {
+                let mut previous = 0.0;
+                let mut sum = 0.0;
+                for h in self.history.iter().take(steps) {
+                    sum += h[1] * q * (h[0] - previous);
+                    previous = h[0];
+                }
+                sum / (m_a * self.u)
+            })
+        };
         DragSummary {
             body: self.name.clone(),
+            start_impulse_step_1: impulse(1),
+            start_impulse_steps_1_5: impulse(5),
             reynolds,
             frontal_width: self.d,
             blockage: self.d / self.across,
@@ -229,13 +248,14 @@ impl Drag {
         config: &SceneConfig,
         out_dir: &Path,
         references: Vec<Option<DragReference>>,
+        added_mass: Vec<Option<AddedMassReference>>,
     ) -> Option<Self> {
         let bodies: Vec<BodyDrag> = config
             .bodies
             .iter()
-            .zip(references)
+            .zip(references.into_iter().zip(added_mass))
             .enumerate()
-            .filter_map(|(index, (body, reference))| {
+            .filter_map(|(index, (body, (reference, added_mass)))| {
                 let (u, d, along) = drag_scales(body)?;
                 let size = config.domain.size;
                 Some(BodyDrag {
@@ -245,6 +265,16 @@ impl Drag {
                     d,
                     along,
                     across: size[1] * along[0].abs() + size[0] * along[1].abs(),
+                    added_mass: added_mass
+                        .filter(|_| impulsive_cylinder(config, body))
+                        .map(|r| {
+                            r.ca_potential
+                                * config.fluid.density
+                                * std::f64::consts::PI
+                                * 0.25
+                                * d
+                                * d
+                        }),
                     reference,
                     history: Vec::new(),
                 })
@@ -293,7 +323,7 @@ impl Output for Drag {
             }
             summary
                 .drag
-                .push(body.summary(body.u * body.d / self.viscosity));
+                .push(body.summary(body.u * body.d / self.viscosity, self.density));
         }
         let csv = self.out_dir.join("drag.csv");
         std::fs::write(&csv, rows).with_context(|| format!("writing {}", csv.display()))?;

@@ -49,8 +49,8 @@ pub struct References {
     /// A drag history for each body of the scene (Koumoutsakos & Leonard
     /// for an impulsively started cylinder), None where there is none.
     pub drag: Vec<Option<drag::DragReference>>,
-    /// The potential-flow added mass of each oscillating cylinder, None
-    /// where there is none.
+    /// The potential-flow added mass of each oscillating cylinder, and of
+    /// each translating one at its start, None where there is none.
     pub added_mass: Vec<Option<oscillation::AddedMassReference>>,
 }
 
@@ -63,7 +63,12 @@ pub fn for_scene(config: &SceneConfig, out_dir: &Path, references: References) -
     ];
     if !config.bodies.is_empty() {
         list.push(Box::new(forces::BodyForces::new(config, out_dir)));
-        if let Some(drag) = drag::Drag::new(config, out_dir, references.drag) {
+        if let Some(drag) = drag::Drag::new(
+            config,
+            out_dir,
+            references.drag,
+            references.added_mass.clone(),
+        ) {
             list.push(Box::new(drag));
         }
         if let Some(fit) = oscillation::Oscillation::new(config, out_dir, references.added_mass) {

@@ -86,8 +86,9 @@ pub fn stokes_correction(beta: f64) -> f64 {
     4.0 / pb.sqrt() + pb.powf(-1.5)
 }
 
-/// The potential-flow reference of each oscillating body of `config` (None
-/// elsewhere), with a note for each oscillating cylinder that has none.
+/// The potential-flow reference of each oscillating body of `config` and of
+/// each translating one at its start (the impulse of a start from rest),
+/// None elsewhere, with a note for each oscillating cylinder that has none.
 pub fn references(
     config: &SceneConfig,
 ) -> anyhow::Result<(Vec<Option<AddedMassReference>>, Vec<String>)> {
@@ -110,6 +111,8 @@ pub fn references(
                 }
                 found
             }
+            Motion::Translating { .. } => added_mass_reference(&data, config, body, [0.0, 0.0])
+                .context("potential-flow added-mass reference")?,
             _ => None,
         };
         references.push(reference);

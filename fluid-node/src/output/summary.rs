@@ -96,6 +96,11 @@ pub struct DragSummary {
     pub reference: Option<String>,
     /// Mean of |C_D − C_D,ref| / C_D,ref over t_r ∈ [1, 5], once the run reached t_r = 5.
     pub mean_relative_error_t_r_1_5: Option<f64>,
+    /// A cylinder started from rest whose tank `data/` lists: the impulse
+    /// −∫F·û dt of the first step, and of the first five, over the
+    /// potential-flow m_a U (1: the fluid answered the start within them).
+    pub start_impulse_step_1: Option<f64>,
+    pub start_impulse_steps_1_5: Option<f64>,
 }
 
 /// The fit F·ê = −m_a a − c u + F0 of an oscillating body's force over the
