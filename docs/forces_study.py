@@ -1,0 +1,177 @@
+#!/usr/bin/env python3
+"""The force study of the README (section "Forces on a body"): runs the
+release `tisph` on the body scenes at three resolutions and with the
+settings compared, then writes docs/forces_study.csv and prints the tables.
+
+    cargo build --release && python3 docs/forces_study.py [--reuse] [--quick]
+
+--reuse keeps a case whose summary.json is already in out/forces_study/;
+--quick leaves out the finest resolution of each study (the runs that take
+minutes). Standard library only.
+"""
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+TISPH = ROOT / "target" / "release" / "tisph"
+OUT = ROOT / "out" / "forces_study"
+
+PASSES_0_A2 = ["pressure.body_passes=0", "solver.shifting_coefficient=2"]
+FISH_FEM = [
+    "solver.scheme=isph-fem",
+    "solver.shifting_coefficient=6",
+    "pressure.body_passes=4",
+    "pressure.wall_flux=true",
+    "pressure.density_relaxation=0.3",
+]
+
+# (label, scene, --set overrides, finest: left out by --quick)
+CASES = [
+    ("osc_dx0.2", "cylinder_oscillating", ["resolution.dx=0.2"], False),
+    ("osc_dx0.1", "cylinder_oscillating", [], False),
+    ("osc_dx0.05", "cylinder_oscillating", ["resolution.dx=0.05"], True),
+    ("osc_dx0.1_p0_A2", "cylinder_oscillating", PASSES_0_A2, False),
+    ("osc_dx0.1_p0", "cylinder_oscillating", ["pressure.body_passes=0"], False),
+    ("osc_dx0.1_wcsph", "cylinder_oscillating", ["solver.scheme=wcsph"], False),
+    ("osc_dx0.1_isph_sph", "cylinder_oscillating", ["solver.scheme=isph-sph"], False),
+    ("start_D10", "cylinder_start", ["resolution.dx=0.1"], False),
+    ("start_D20", "cylinder_start", [], False),
+    ("start_D40", "cylinder_start", ["resolution.dx=0.025"], True),
+    ("start_D20_p0", "cylinder_start", ["pressure.body_passes=0"], False),
+    ("moving_cylinder", "moving_cylinder_re1000", [], False),
+    ("moving_cylinder_p0", "moving_cylinder_re1000", ["pressure.body_passes=0"], False),
+    ("fish_wcsph", "fish_single", ["solver.scheme=wcsph", "solver.shifting_coefficient=2"], False),
+    ("fish_fem_p0", "fish_single", FISH_FEM[:2] + ["pressure.body_passes=0"] + FISH_FEM[3:], False),
+    ("fish_fem_p4", "fish_single", FISH_FEM, False),
+]
+
+
+def run(label, scene, sets, reuse):
+    out = OUT / label
+    summary = out / "summary.json"
+    if not (reuse and summary.exists()):
+        command = [str(TISPH), "run", scene, "--standalone", "--quiet", "--out", str(out)]
+        for s in sets:
+            command += ["--set", s]
+        print("running:", " ".join(command[1:]), file=sys.stderr)
+        subprocess.run(command, check=False)
+    return json.loads(summary.read_text()) if summary.exists() else None
+
+
+def force_noise(out, t_from):
+    """RMS of fx and fy about their running mean over 0.1 time units, over the
+    standard deviation of that running mean, for t >= t_from (the fish)."""
+    rows = [r for r in csv.DictReader(open(out / "forces.csv")) if float(r["t"]) >= t_from]
+    t = [float(r["t"]) for r in rows]
+    result = []
+    for column in ("fx", "fy"):
+        v = [float(r[column]) for r in rows]
+        smooth = []
+        for ti in t:
+            near = [v[j] for j in range(len(v)) if abs(t[j] - ti) <= 0.05]
+            smooth.append(sum(near) / len(near))
+        mean = sum(smooth) / len(smooth)
+        signal = (sum((s - mean) ** 2 for s in smooth) / len(smooth)) ** 0.5
+        noise = (sum((x - s) ** 2 for x, s in zip(v, smooth)) / len(v)) ** 0.5
+        result += [noise, signal]
+    return result
+
+
+def main():
+    reuse = "--reuse" in sys.argv
+    quick = "--quick" in sys.argv
+    rows = []
+    for label, scene, sets, finest in CASES:
+        if quick and finest:
+            continue
+        s = run(label, scene, sets, reuse)
+        if s is None:
+            rows.append({"case": label, "scene": scene, "status": "no summary"})
+            continue
+        row = {
+            "case": label,
+            "scene": scene,
+            "sets": " ".join(sets),
+            "status": s["status"][:60],
+            "dx": s["dx"],
+            "particles": s["particles"]["fluid"],
+            "steps": s["steps"],
+            "cpu_s": round(s["cpu_seconds"], 1),
+        }
+        for o in s.get("oscillation", []):
+            for key in ("ca", "ca_relative_error", "r_squared", "residual_rms",
+                        "model_amplitude", "max_step_jump", "damping"):
+                row[key] = o.get(key)
+        for d in s.get("drag", []):
+            for key in ("cd_mean_t_r_1_5", "scatter_about_running_mean",
+                        "mean_relative_error_t_r_1_5", "start_impulse_step_1",
+                        "start_impulse_steps_1_5"):
+                row[key] = d.get(key)
+        if scene.startswith("fish"):
+            fx_noise, fx_signal, fy_noise, fy_signal = force_noise(OUT / label, 1.0)
+            row.update(fx_noise=fx_noise, fx_signal=fx_signal,
+                       fy_noise=fy_noise, fy_signal=fy_signal)
+        rows.append(row)
+    keys = []
+    for row in rows:
+        keys += [k for k in row if k not in keys]
+    target = ROOT / "docs" / "forces_study.csv"
+    with open(target, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=keys)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: (f"{v:.4g}" if isinstance(v, float) else v) for k, v in row.items()})
+    print(f"wrote {target}", file=sys.stderr)
+    print_tables(rows)
+
+
+def cell(row, key, digits=3):
+    value = row.get(key)
+    if value is None:
+        return "–"
+    if isinstance(value, float):
+        return f"{value:.{digits}f}"
+    return str(value)
+
+
+def print_tables(rows):
+    """The README's three tables, in Markdown."""
+    by = {r["case"]: r for r in rows if "dx" in r}
+    print("\n| case | scheme, settings | dx | particles | steps | CPU s | C_a | vs 1.148 | R² | residual RMS | force amplitude | largest jump |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for label, r in by.items():
+        if r["scene"] != "cylinder_oscillating":
+            continue
+        print(f"| {label} | {r['sets'] or 'defaults'} | {r['dx']} | {r['particles']} | {r['steps']} | "
+              f"{r['cpu_s']} | {cell(r, 'ca')} | {100 * r['ca_relative_error']:+.1f} % | "
+              f"{cell(r, 'r_squared')} | {cell(r, 'residual_rms')} | {cell(r, 'model_amplitude')} | "
+              f"{cell(r, 'max_step_jump')} |")
+    print("\n| case | settings | dx | particles | steps | CPU s | mean C_D, t_R 1–5 | mean rel. error vs K&L | scatter | start impulse, step 1 / steps 1–5 |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for label, r in by.items():
+        if r["scene"] != "cylinder_start":
+            continue
+        print(f"| {label} | {r['sets'] or 'defaults'} | {r['dx']} | {r['particles']} | {r['steps']} | "
+              f"{r['cpu_s']} | {cell(r, 'cd_mean_t_r_1_5')} | "
+              f"{100 * r['mean_relative_error_t_r_1_5']:.1f} % | {cell(r, 'scatter_about_running_mean')} | "
+              f"{cell(r, 'start_impulse_step_1', 2)} / {cell(r, 'start_impulse_steps_1_5', 2)} |")
+    print("\n| case | settings | dx | steps | CPU s | status | force noise |")
+    print("|---|---|---|---|---|---|---|")
+    for label, r in by.items():
+        if r["scene"] == "moving_cylinder_re1000":
+            noise = (f"C_D mean {cell(r, 'cd_mean_t_r_1_5')}, scatter about the running mean "
+                     f"{cell(r, 'scatter_about_running_mean')}")
+        elif r["scene"] == "fish_single":
+            noise = (f"fx {r['fx_noise']:.3f} on a signal of {r['fx_signal']:.3f}, "
+                     f"fy {r['fy_noise']:.3f} on {r['fy_signal']:.3f}")
+        else:
+            continue
+        print(f"| {label} | {r['sets'] or 'defaults'} | {r['dx']} | {r['steps']} | {r['cpu_s']} | "
+              f"{r['status']} | {noise} |")
+
+
+if __name__ == "__main__":
+    main()

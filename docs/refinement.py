@@ -1,0 +1,97 @@
+#!/usr/bin/env python3
+"""The refinement table of the README (section "Forces on a body"): every
+scene with a body, on isph-fem and on wcsph, at its default dx, half and a
+quarter of it. The default and the half spacing run to t = 1 (or the
+scene's end, if sooner); the quarter spacing runs for about 15 steps of the
+scheme's time-step limit (its cost grows as dx^-3 to t = 1). Writes
+docs/refinement.csv and prints the table.
+
+    cargo build --release && python3 docs/refinement.py [--reuse] [scene ...]
+
+Standard library only (tomllib: Python >= 3.11).
+"""
+import csv
+import json
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+TISPH = ROOT / "target" / "release" / "tisph"
+OUT = ROOT / "out" / "refinement"
+SCENES = [
+    "moving_cylinder_re1000",
+    "moving_block_re1000",
+    "cylinder_start",
+    "cylinder_oscillating",
+    "fish_single",
+    "leech_single",
+    "fish_pair",
+    "fish_four_aligned",
+    "fish_four_staggered",
+    "fish_free_swim",
+]
+SCHEMES = ["isph-fem", "wcsph"]
+
+
+def step_estimate(config, scheme, dx):
+    """The CFL limit of the step, from the scene's velocity scale."""
+    solver = config["solver"]
+    h = solver["h_over_dx"] * dx
+    u = config["fluid"]["velocity_scale"]
+    speed = u * (1.0 + solver["sound_speed_factor"]) if scheme == "wcsph" else u
+    return solver["cfl"] * h / speed
+
+
+def main():
+    reuse = "--reuse" in sys.argv
+    scenes = [a for a in sys.argv[1:] if not a.startswith("--")] or SCENES
+    rows = []
+    for scene in scenes:
+        config = tomllib.loads((ROOT / "configs" / f"{scene}.toml").read_text())
+        dx0 = config["resolution"]["dx"]
+        for scheme in SCHEMES:
+            for factor in (1, 2, 4):
+                dx = dx0 / factor
+                end = min(1.0, config["time"]["end"])
+                if factor == 4:
+                    end = min(end, 15 * step_estimate(config, scheme, dx))
+                label = f"{scene}_{scheme}_dx{dx:g}"
+                out = OUT / label
+                summary = out / "summary.json"
+                if not (reuse and summary.exists()):
+                    command = [str(TISPH), "run", scene, "--standalone", "--quiet",
+                               "--out", str(out), "--set", f"solver.scheme={scheme}",
+                               "--set", f"resolution.dx={dx!r}", "--set", f"time.end={end!r}",
+                               "--set", "output.png=false"]
+                    print("running:", " ".join(command[1:]), file=sys.stderr)
+                    subprocess.run(command, check=False, stdout=subprocess.DEVNULL)
+                if not summary.exists():
+                    rows.append(dict(scene=scene, scheme=scheme, dx=dx, status="no summary"))
+                    continue
+                s = json.loads(summary.read_text())
+                rows.append(dict(
+                    scene=scene, scheme=scheme, dx=dx, t_end=round(end, 6),
+                    particles=s["particles"]["fluid"], steps=s["steps"],
+                    t_reached=round(s["steps"] and s["t_end"], 6),
+                    max_penetrations=s["max_penetrations"],
+                    cpu_s=round(s["cpu_seconds"], 1), status=s["status"][:70]))
+    target = ROOT / "docs" / "refinement.csv"
+    keys = ["scene", "scheme", "dx", "t_end", "particles", "steps", "t_reached",
+            "max_penetrations", "cpu_s", "status"]
+    with open(target, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=keys)
+        writer.writeheader()
+        writer.writerows(rows)
+    print("| scene | scheme | dx | particles | steps | t reached | max penetrations | CPU s | status |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print("| " + " | ".join(str(r.get(k, "")) for k in
+                                ["scene", "scheme", "dx", "particles", "steps", "t_reached",
+                                 "max_penetrations", "cpu_s", "status"]) + " |")
+    print(f"wrote {target}", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()
