@@ -1,18 +1,24 @@
-//! Cell-linked list: particles binned into square cells of half the support
+//! Cell-linked list: particles binned into square cells of half the search
 //! radius and sorted by cell, so that the 5×5 cell stencil of a particle is
 //! five contiguous runs of memory (or up to 25 with periodic images): 6.25 h'²
 //! of candidates for the π h'² of the support h', where 3×3 cells of the
 //! support radius give 9 h'² (61 candidates for 21 neighbours at h = 1.3 dx,
-//! against 42 with half cells). After each
-//! sort the pairs within the support are listed once, in cell order, and
-//! every pass over the pairs of that step reads the list.
+//! against 42 with half cells).
+//!
+//! A binning may carry a skin (a Verlet list): the candidates of each particle
+//! within the support and the skin are listed once per binning, and the
+//! binning holds, without a new sort, as long as no particle has moved half
+//! the skin from where it was binned. Each step the pairs within the support
+//! are picked from the candidates, in their cell order of the binning, and
+//! every pass over the pairs of that step reads that list; a pair is its
+//! index j and its periodic image, r_ij is computed from the positions.
 
 // Index loops over cell ranges read clearer than iterator chains here.
 #![allow(clippy::needless_range_loop)]
 
 use rayon::prelude::*;
 
-/// Cell binning of the current particle positions.
+/// Cell binning of the particle positions, and their neighbours.
 #[derive(Debug, Clone)]
 pub struct CellList {
     origin: [f64; 2],
@@ -23,11 +29,23 @@ pub struct CellList {
     /// `start[c]..start[c+1]` are the particles of cell c (row-major, x fastest).
     start: Vec<u32>,
     support2: f64,
+    /// Width of the Verlet skin (0: every step a new binning).
+    skin: f64,
+    /// Positions at the last binning, and the candidates listed from them
+    /// (pairs within the support and the skin), once per binning.
+    binned: Vec<[f64; 2]>,
+    candidates: Vec<PairChunk>,
+    candidates_current: bool,
+    /// Largest displacement since the binning (what searches by radius add).
+    drift: f64,
     /// The pairs of the last [`CellList::build_pairs`], in chunks of
     /// [`PAIR_CHUNK`] consecutive particles (one chunk per parallel task).
     pairs: Vec<PairChunk>,
     /// Particle count of the pair list.
     listed: usize,
+    /// Shift of r_j of each periodic image code of a candidate (see
+    /// [`image_code`]; codes 9 to 15 unused).
+    images: [[f64; 2]; 16],
     /// Work arrays of [`CellList::sort_order`]: cell of each particle, next
     /// free slot of each cell, and the order itself.
     keys: Vec<u32>,
@@ -35,7 +53,7 @@ pub struct CellList {
     order: Vec<u32>,
 }
 
-/// Particles per chunk of the pair list.
+/// Particles per chunk of the pair and candidate lists.
 const PAIR_CHUNK: usize = 256;
 
 /// The neighbours of [`PAIR_CHUNK`] consecutive particles, each particle's in
@@ -43,14 +61,25 @@ const PAIR_CHUNK: usize = 256;
 #[derive(Debug, Clone, Default)]
 struct PairChunk {
     offsets: Vec<u32>,
-    /// Neighbour index j.
+    /// Neighbour index j; of a candidate, with its image code in the bits
+    /// from [`IMAGE_SHIFT`] on.
     j: Vec<u32>,
-    /// r_ij = r_i − r_j, periodic images resolved.
+    /// r_ij = r_i − r_j, periodic images resolved (pairs only).
     r: Vec<[f64; 2]>,
 }
 
-/// Candidates of one particle that the branch-free filter of
-/// [`CellList::build_pairs`] takes (a power of two; the 5×5 cells hold about
+/// Bits of a candidate that hold the index j; the 4 above are its image.
+const IMAGE_SHIFT: u32 = 28;
+const INDEX_MASK: u32 = (1 << IMAGE_SHIFT) - 1;
+
+/// Code of the periodic image shift `(sx, sy)`, each −L, 0 or +L: 0 for none.
+fn image_code(shift: [f64; 2]) -> u32 {
+    let step = |s: f64| if s < 0.0 { 2 } else { (s > 0.0) as u32 };
+    step(shift[0]) + 3 * step(shift[1])
+}
+
+/// Candidates of one particle that the branch-free filters of
+/// [`CellList::build_pairs`] take (a power of two; the 5×5 cells hold about
 /// 42 on a lattice with h = 1.3 dx); more take a slower path.
 const STENCIL_BUFFER: usize = 128;
 
@@ -58,7 +87,7 @@ const STENCIL_BUFFER: usize = 128;
 /// particle on a lattice with h = 1.3 dx).
 const WEIGHT_BLOCK: usize = 32;
 
-/// Cells per support radius along each axis.
+/// Cells per search radius (support and skin) along each axis.
 const CELLS_PER_SUPPORT: usize = 2;
 
 /// At most (2·CELLS_PER_SUPPORT + 1)² runs of candidate particles (first,
@@ -68,15 +97,29 @@ type Stencil = ([(u32, u32, [f64; 2]); STENCIL_RUNS], usize);
 const STENCIL_RUNS: usize = (2 * CELLS_PER_SUPPORT + 1) * (2 * CELLS_PER_SUPPORT + 1);
 
 impl CellList {
-    /// A binning of `[lo, hi]` with cells at least half the `support` wide. A
-    /// periodic axis must span exactly its period from `lo`, and at least 2.5
-    /// supports (5 cells).
+    /// A binning of `[lo, hi]` with cells at least half the `support` wide,
+    /// without a skin. A periodic axis must span exactly its period from
+    /// `lo`, and at least 2.5 supports (5 cells).
     pub fn new(lo: [f64; 2], hi: [f64; 2], support: f64, period: [Option<f64>; 2]) -> Self {
+        Self::with_skin(lo, hi, support, 0.0, period)
+    }
+
+    /// [`CellList::new`] with a Verlet skin: the cells are half of
+    /// `support + skin` wide, and a binning holds until a particle has moved
+    /// `skin / 2` ([`CellList::binning_holds`]).
+    pub fn with_skin(
+        lo: [f64; 2],
+        hi: [f64; 2],
+        support: f64,
+        skin: f64,
+        period: [Option<f64>; 2],
+    ) -> Self {
+        let reach = support + skin;
         let mut n = [0usize; 2];
         let mut cell = [0.0; 2];
         for a in 0..2 {
-            let len = (hi[a] - lo[a]).max(support);
-            let width = support / CELLS_PER_SUPPORT as f64;
+            let len = (hi[a] - lo[a]).max(reach);
+            let width = reach / CELLS_PER_SUPPORT as f64;
             n[a] = ((len / width).floor() as usize).max(1);
             if period[a].is_some() {
                 assert!(
@@ -86,6 +129,15 @@ impl CellList {
             }
             cell[a] = len / n[a] as f64;
         }
+        let mut images = [[0.0; 2]; 16];
+        for (code, image) in images.iter_mut().enumerate().take(9) {
+            let shift = |a: usize, step: usize| match step {
+                1 => period[a].unwrap_or(0.0),
+                2 => -period[a].unwrap_or(0.0),
+                _ => 0.0,
+            };
+            *image = [shift(0, code % 3), shift(1, code / 3)];
+        }
         Self {
             origin: lo,
             cell,
@@ -93,8 +145,14 @@ impl CellList {
             period,
             start: vec![0; n[0] * n[1] + 1],
             support2: support * support,
+            skin,
+            binned: Vec::new(),
+            candidates: Vec::new(),
+            candidates_current: false,
+            drift: 0.0,
             pairs: Vec::new(),
             listed: 0,
+            images,
             keys: Vec::new(),
             next_slot: Vec::new(),
             order: Vec::new(),
@@ -114,7 +172,8 @@ impl CellList {
 
     /// Bins `pos` and returns the order that sorts particles by cell
     /// (new index i holds old particle order[i]); stable, so deterministic.
-    /// Reuses its arrays from call to call.
+    /// The sorted positions are the new binning's. Reuses its arrays from
+    /// call to call.
     pub fn sort_order(&mut self, pos: &[[f64; 2]]) -> &[u32] {
         let mut keys = std::mem::take(&mut self.keys);
         keys.clear();
@@ -140,7 +199,22 @@ impl CellList {
             *slot += 1;
         }
         self.keys = keys;
+        let order = &self.order;
+        self.binned.clear();
+        self.binned
+            .par_extend(order.par_iter().map(|&o| pos[o as usize]));
+        self.candidates_current = false;
+        self.drift = 0.0;
         &self.order
+    }
+
+    /// True when the last binning still serves the positions `pos`: as many
+    /// particles, none moved `skin / 2` or more from where it was binned. Never
+    /// without a skin.
+    pub fn binning_holds(&self, pos: &[[f64; 2]]) -> bool {
+        self.skin > 0.0
+            && pos.len() == self.binned.len()
+            && largest_displacement(&self.binned, pos) < 0.5 * self.skin
     }
 
     /// True when `pos` is in cell order (as after [`CellList::sort_order`]).
@@ -206,30 +280,93 @@ impl CellList {
         (runs, count)
     }
 
-    /// Lists, for every particle of the sorted positions `pos`, the particles
-    /// within the support (itself included, with r = 0) in cell order, for
-    /// [`CellList::for_each_neighbour`]. Keeps its buffers from step to step.
+    /// Lists, for every particle of the positions `pos`, the particles within
+    /// the support (itself included, with r = 0) in cell order of the binning,
+    /// for [`CellList::for_each_neighbour`]: from the candidates of the
+    /// binning, listed first if they are not yet. `pos` must be the sorted
+    /// positions of the last [`CellList::sort_order`], moved less than half
+    /// the skin since ([`CellList::binning_holds`]). Keeps its buffers from
+    /// step to step.
     pub fn build_pairs(&mut self, pos: &[[f64; 2]]) {
+        debug_assert_eq!(pos.len(), self.binned.len(), "positions of another binning");
+        self.listed = pos.len();
+        if self.skin == 0.0 {
+            // Without a skin the candidates are the pairs.
+            debug_assert_eq!(pos, &self.binned[..], "the binning no longer holds");
+            let mut pairs = std::mem::take(&mut self.pairs);
+            self.list_within::<true>(self.support2, &mut pairs);
+            self.pairs = pairs;
+            return;
+        }
+        if !self.candidates_current {
+            let mut candidates = std::mem::take(&mut self.candidates);
+            let reach = self.support2.sqrt() + self.skin;
+            self.list_within::<false>(reach * reach, &mut candidates);
+            self.candidates = candidates;
+            self.candidates_current = true;
+        }
+        self.drift = largest_displacement(&self.binned, pos);
+        debug_assert!(self.drift < 0.5 * self.skin, "the binning no longer holds");
+        let mut pairs = std::mem::take(&mut self.pairs);
+        pairs.resize_with(self.candidates.len(), PairChunk::default);
+        let (images, support2) = (&self.images, self.support2);
+        pairs
+            .par_iter_mut()
+            .zip(&self.candidates)
+            .enumerate()
+            .for_each(|(c, (chunk, candidates))| {
+                refill(chunk);
+                // Every candidate written and kept by advancing the end only
+                // when in the support (no branch to mispredict).
+                let mut js = [0u32; STENCIL_BUFFER];
+                let mut rs = [[0.0; 2]; STENCIL_BUFFER];
+                for (k, run) in candidates.offsets.windows(2).enumerate() {
+                    let pi = pos[c * PAIR_CHUNK + k];
+                    let listed = &candidates.j[run[0] as usize..run[1] as usize];
+                    let separation = |code: u32| {
+                        let pj = pos[(code & INDEX_MASK) as usize];
+                        let shift = images[(code >> IMAGE_SHIFT) as usize & 15];
+                        [pi[0] - (pj[0] + shift[0]), pi[1] - (pj[1] + shift[1])]
+                    };
+                    if listed.len() <= STENCIL_BUFFER {
+                        let mut kept = 0;
+                        for &code in listed {
+                            let r = separation(code);
+                            // kept < candidates ≤ STENCIL_BUFFER (a power of two).
+                            js[kept & (STENCIL_BUFFER - 1)] = code & INDEX_MASK;
+                            rs[kept & (STENCIL_BUFFER - 1)] = r;
+                            kept += (r[0] * r[0] + r[1] * r[1] < support2) as usize;
+                        }
+                        chunk.j.extend_from_slice(&js[..kept]);
+                        chunk.r.extend_from_slice(&rs[..kept]);
+                    } else {
+                        for &code in listed {
+                            let r = separation(code);
+                            if r[0] * r[0] + r[1] * r[1] < support2 {
+                                chunk.j.push(code & INDEX_MASK);
+                                chunk.r.push(r);
+                            }
+                        }
+                    }
+                    chunk.offsets.push(chunk.j.len() as u32);
+                }
+            });
+        self.pairs = pairs;
+    }
+
+    /// Lists into `chunks`, for every particle of the binning, the particles
+    /// closer than √`reach2` (itself included) in cell order: as pairs
+    /// (index and r_ij) when `PAIRS`, else as candidates (index and image code).
+    fn list_within<const PAIRS: bool>(&self, reach2: f64, chunks: &mut Vec<PairChunk>) {
+        let pos = &self.binned;
         let n = pos.len();
-        let mut chunks = std::mem::take(&mut self.pairs);
+        assert!(n <= INDEX_MASK as usize, "more than 2^28 particles");
         chunks.resize_with(n.div_ceil(PAIR_CHUNK), PairChunk::default);
-        let this = &*self;
+        let this = self;
         chunks.par_iter_mut().enumerate().for_each(|(c, chunk)| {
-            // Room for what the chunk held last time and an eighth more, so
-            // that the list does not keep the slack of doubling.
-            let want = chunk.j.len() + chunk.j.len() / 8;
-            chunk.offsets.clear();
-            chunk.j.clear();
-            chunk.r.clear();
-            if chunk.j.capacity() > want + want / 4 {
-                chunk.j.shrink_to(want);
-                chunk.r.shrink_to(want);
-            }
-            chunk.j.reserve_exact(want);
-            chunk.r.reserve_exact(want);
-            chunk.offsets.push(0);
+            refill(chunk);
             // Candidates of one particle, every one written and kept by
-            // advancing the end only when in the support (no branch to mispredict).
+            // advancing the end only when in reach (no branch to mispredict).
             let mut js = [0u32; STENCIL_BUFFER];
             let mut rs = [[0.0; 2]; STENCIL_BUFFER];
             for i in c * PAIR_CHUNK..((c + 1) * PAIR_CHUNK).min(n) {
@@ -240,24 +377,40 @@ impl CellList {
                 if candidates as usize <= STENCIL_BUFFER {
                     let mut kept = 0;
                     for &(a, b, shift) in runs {
+                        let image = if PAIRS {
+                            0
+                        } else {
+                            image_code(shift) << IMAGE_SHIFT
+                        };
                         for (k, pj) in pos[a as usize..b as usize].iter().enumerate() {
                             let r = [pi[0] - (pj[0] + shift[0]), pi[1] - (pj[1] + shift[1])];
                             let r2 = r[0] * r[0] + r[1] * r[1];
                             // kept < candidates ≤ STENCIL_BUFFER (a power of two).
-                            js[kept & (STENCIL_BUFFER - 1)] = a + k as u32;
-                            rs[kept & (STENCIL_BUFFER - 1)] = r;
-                            kept += (r2 < this.support2) as usize;
+                            js[kept & (STENCIL_BUFFER - 1)] = (a + k as u32) | image;
+                            if PAIRS {
+                                rs[kept & (STENCIL_BUFFER - 1)] = r;
+                            }
+                            kept += (r2 < reach2) as usize;
                         }
                     }
                     chunk.j.extend_from_slice(&js[..kept]);
-                    chunk.r.extend_from_slice(&rs[..kept]);
+                    if PAIRS {
+                        chunk.r.extend_from_slice(&rs[..kept]);
+                    }
                 } else {
                     for &(a, b, shift) in runs {
+                        let image = if PAIRS {
+                            0
+                        } else {
+                            image_code(shift) << IMAGE_SHIFT
+                        };
                         for (k, pj) in pos[a as usize..b as usize].iter().enumerate() {
                             let r = [pi[0] - (pj[0] + shift[0]), pi[1] - (pj[1] + shift[1])];
-                            if r[0] * r[0] + r[1] * r[1] < this.support2 {
-                                chunk.j.push(a + k as u32);
-                                chunk.r.push(r);
+                            if r[0] * r[0] + r[1] * r[1] < reach2 {
+                                chunk.j.push((a + k as u32) | image);
+                                if PAIRS {
+                                    chunk.r.push(r);
+                                }
                             }
                         }
                     }
@@ -265,8 +418,6 @@ impl CellList {
                 chunk.offsets.push(chunk.j.len() as u32);
             }
         });
-        self.pairs = chunks;
-        self.listed = n;
     }
 
     /// Number of listed pairs (each ordered pair once, self-pairs included).
@@ -340,9 +491,11 @@ impl CellList {
 
     /// Calls `f(first, end, shift)` for runs of consecutive particles
     /// `first..end` that hold, in cell order, every particle within `radius`
-    /// of `x` (and others near it): in each row of cells, the cells that the
-    /// disc reaches, with the shift that brings a periodic image next to `x`.
-    /// On a periodic axis the radius must stay below half the period.
+    /// of `x` (and others near it) at the positions of the last
+    /// [`CellList::build_pairs`]: in each row of cells, the cells that the disc
+    /// widened by the drift since the binning reaches, with the shift that
+    /// brings a periodic image next to `x`. On a periodic axis the radius must
+    /// stay below half the period.
     #[inline(always)]
     pub fn for_each_run_within<F: FnMut(usize, usize, [f64; 2])>(
         &self,
@@ -350,6 +503,7 @@ impl CellList {
         radius: f64,
         mut f: F,
     ) {
+        let radius = radius + self.drift;
         let reach = [
             (radius / self.cell[0]).ceil() as isize,
             (radius / self.cell[1]).ceil() as isize,
@@ -439,6 +593,34 @@ impl CellList {
     }
 }
 
+/// Room in a chunk for what it held last time and an eighth more, so that
+/// a list does not keep the slack of doubling; emptied.
+fn refill(chunk: &mut PairChunk) {
+    let want = chunk.j.len() + chunk.j.len() / 8;
+    let want_r = chunk.r.len() + chunk.r.len() / 8;
+    chunk.offsets.clear();
+    chunk.j.clear();
+    chunk.r.clear();
+    if chunk.j.capacity() > want + want / 4 {
+        chunk.j.shrink_to(want);
+    }
+    if chunk.r.capacity() > want_r + want_r / 4 {
+        chunk.r.shrink_to(want_r);
+    }
+    chunk.j.reserve_exact(want);
+    chunk.r.reserve_exact(want_r);
+    chunk.offsets.push(0);
+}
+
+/// Largest |b − a| over the particles.
+fn largest_displacement(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
+    a.par_iter()
+        .zip(b)
+        .map(|(a, b)| (b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2))
+        .reduce(|| 0.0, f64::max)
+        .sqrt()
+}
+
 /// `out[k] = weight(js[k], |rs[k]|²)`. With AVX2 (detected at run time) the
 /// loop runs four pairs per instruction; IEEE square roots and divisions give
 /// the same bits in any lane width, so results do not depend on the machine.
@@ -516,16 +698,72 @@ mod tests {
         let sorted: Vec<[f64; 2]> = order.iter().map(|&o| pos[o as usize]).collect();
         assert!(cells.check_sorted(&sorted));
         cells.build_pairs(&sorted);
-        for i in 0..sorted.len() {
+        check_against_brute_force(&cells, &sorted, support, period);
+    }
+
+    /// Every particle's pairs (r_ij too, up to a period) and radius search
+    /// against brute force at `pos`.
+    fn check_against_brute_force(
+        cells: &CellList,
+        pos: &[[f64; 2]],
+        support: f64,
+        period: [Option<f64>; 2],
+    ) {
+        for i in 0..pos.len() {
             let mut found = Vec::new();
-            cells.for_each_neighbour(i, |j, _, _| found.push(j));
+            cells.for_each_neighbour(i, |j, r, _| {
+                for a in 0..2 {
+                    let e = (pos[i][a] - pos[j][a] - r[a]).abs();
+                    let image = period[a].is_some_and(|l| (e - l).abs() < 1e-12);
+                    assert!(e < 1e-12 || image, "r of pair {i}, {j}");
+                }
+                found.push(j)
+            });
             found.sort();
-            assert_eq!(found, brute(&sorted, i, support, period), "particle {i}");
+            assert_eq!(found, brute(pos, i, support, period), "particle {i}");
             let mut within = Vec::new();
-            cells.for_each_within(&sorted, sorted[i], 0.25, |j, _| within.push(j));
+            cells.for_each_within(pos, pos[i], 0.25, |j, _| within.push(j));
             within.sort();
-            assert_eq!(within, brute(&sorted, i, 0.25, period), "radius search {i}");
+            assert_eq!(within, brute(pos, i, 0.25, period), "radius search {i}");
         }
+    }
+
+    /// A skinned list after moves below half the skin (no new binning): the
+    /// pairs and the radius searches at the moved positions.
+    fn check_skin(period: [Option<f64>; 2]) {
+        let mut rng = Rng::new(11);
+        let pos: Vec<[f64; 2]> = (0..1500)
+            .map(|_| [rng.uniform() * 1.0, rng.uniform() * 0.8])
+            .collect();
+        let (support, skin) = (0.11, 0.02);
+        let mut cells = CellList::with_skin([0.0, 0.0], [1.0, 0.8], support, skin, period);
+        let order = cells.sort_order(&pos).to_vec();
+        let mut moved: Vec<[f64; 2]> = order.iter().map(|&o| pos[o as usize]).collect();
+        cells.build_pairs(&moved);
+        for step in 0..3 {
+            // Not wrapped: a particle that crosses a period has moved by it,
+            // and the binning would not hold.
+            for p in &mut moved {
+                // At most 0.1 skin per axis and step, 0.43 skin in all over
+                // the three steps: under half the skin.
+                let d = [rng.uniform() - 0.5, rng.uniform() - 0.5];
+                *p = [p[0] + 0.2 * skin * d[0], p[1] + 0.2 * skin * d[1]];
+            }
+            assert!(cells.binning_holds(&moved), "step {step}");
+            cells.build_pairs(&moved);
+            check_against_brute_force(&cells, &moved, support, period);
+        }
+        moved[0][0] += 0.6 * skin;
+        assert!(
+            !cells.binning_holds(&moved),
+            "moved more than half the skin"
+        );
+    }
+
+    #[test]
+    fn skinned_neighbour_list_equals_brute_force_after_moves_below_half_the_skin() {
+        check_skin([None, None]);
+        check_skin([Some(1.0), Some(0.8)]);
     }
 
     #[test]

@@ -166,7 +166,11 @@ impl Simulation {
             }
         }
         let (lo, hi) = geometry.particle_bounds(dx);
-        let mut cells = CellList::new(lo, hi, kernel.support(), geometry.period);
+        let skin = match config.solver.scheme {
+            Scheme::Wcsph => VERLET_SKIN_OVER_DX * dx,
+            Scheme::IsphFem | Scheme::IsphSph => 0.0,
+        };
+        let mut cells = CellList::with_skin(lo, hi, kernel.support(), skin, geometry.period);
         particles.permute(cells.sort_order(&particles.pos));
         cells.build_pairs(&particles.pos);
         let nu = config.fluid.viscosity();
@@ -378,10 +382,13 @@ impl Simulation {
         self.sort();
     }
 
-    /// Re-bins and re-sorts the particles by cell and lists their neighbours.
+    /// Re-bins and re-sorts the particles by cell unless the binning holds,
+    /// and lists their neighbours.
     fn sort(&mut self) {
-        self.particles
-            .permute(self.cells.sort_order(&self.particles.pos));
+        if !self.cells.binning_holds(&self.particles.pos) {
+            self.particles
+                .permute(self.cells.sort_order(&self.particles.pos));
+        }
         self.cells.build_pairs(&self.particles.pos);
     }
 
@@ -1076,3 +1083,9 @@ fn lattice_density<K: Kernel>(k: &K, dx: f64, rho0: f64) -> f64 {
     }
     rho0 * dx * dx * sum
 }
+
+/// Verlet skin of the weakly compressible scheme's neighbour list, in
+/// spacings: its binning holds until a particle has moved half of it (a
+/// few steps at its acoustic time step); the projection schemes move
+/// particles a good part of a spacing per step and bin every step.
+const VERLET_SKIN_OVER_DX: f64 = 0.4;
