@@ -18,7 +18,7 @@ pub const IDENTITY: Renorm = [1.0, 0.0, 1.0];
 pub const RENORM_MIN_EIGENVALUE: f64 = 0.25;
 
 #[inline(always)]
-fn apply(b: &Renorm, g: [f64; 2]) -> [f64; 2] {
+pub(crate) fn apply(b: &Renorm, g: [f64; 2]) -> [f64; 2] {
     [b[0] * g[0] + b[1] * g[1], b[1] * g[0] + b[2] * g[1]]
 }
 

@@ -43,38 +43,58 @@ pub fn shift_particles<K: Kernel>(
     let w_dx = k.w(dx);
     let h = k.h();
     let p = &*particles;
-    operators::velocity_gradient(k, cells, p, &p.vel, renorm, grad_u);
-    shift.par_iter_mut().enumerate().for_each(|(i, d)| {
-        *d = [0.0; 2];
-        if p.kind[i] != Kind::Fluid {
-            return;
-        }
-        let mut grad_c = [0.0; 2];
-        cells.for_each_neighbour_weighted(
-            i,
-            |_, r2| {
-                let rr = r2.sqrt();
-                [k.w(rr), k.grad_factor(rr)]
-            },
-            |j, r, _r2, wf| {
-                if j == i {
-                    return;
-                }
-                let ratio = wf[0] / w_dx;
-                let f = p.mass[j] / p.rho[j] * (1.0 + 0.2 * ratio.powi(4)) * wf[1];
-                grad_c[0] += f * r[0];
-                grad_c[1] += f * r[1];
-            },
-        );
-        let speed = p.vel[i][0].hypot(p.vel[i][1]);
-        let scale = -coefficient * h * speed * dt;
-        let mut delta = [scale * grad_c[0], scale * grad_c[1]];
-        let len = delta[0].hypot(delta[1]);
-        if len > cap {
-            delta = [delta[0] * cap / len, delta[1] * cap / len];
-        }
-        *d = delta;
-    });
+    // One pass over the pairs for both sums: ∇u as in
+    // [`operators::velocity_gradient`], term for term, and ∇C.
+    shift
+        .par_iter_mut()
+        .zip(grad_u.par_iter_mut())
+        .enumerate()
+        .for_each(|(i, (d, g))| {
+            *d = [0.0; 2];
+            *g = [0.0; 4];
+            if p.kind[i] != Kind::Fluid {
+                return;
+            }
+            let mut su = [0.0; 2];
+            let mut sv = [0.0; 2];
+            let mut grad_c = [0.0; 2];
+            let vi = p.vel[i];
+            cells.for_each_neighbour_weighted(
+                i,
+                |_, r2| {
+                    let rr = r2.sqrt();
+                    [k.w(rr), k.grad_factor(rr)]
+                },
+                |j, r, _r2, wf| {
+                    let volume = p.mass[j] / p.rho[j];
+                    let f = volume * wf[1];
+                    let du = p.vel[j][0] - vi[0];
+                    let dv = p.vel[j][1] - vi[1];
+                    su[0] += du * f * r[0];
+                    su[1] += du * f * r[1];
+                    sv[0] += dv * f * r[0];
+                    sv[1] += dv * f * r[1];
+                    if j == i {
+                        return;
+                    }
+                    let ratio = wf[0] / w_dx;
+                    let f = volume * (1.0 + 0.2 * ratio.powi(4)) * wf[1];
+                    grad_c[0] += f * r[0];
+                    grad_c[1] += f * r[1];
+                },
+            );
+            let gu = operators::apply(&renorm[i], su);
+            let gv = operators::apply(&renorm[i], sv);
+            *g = [gu[0], gu[1], gv[0], gv[1]];
+            let speed = p.vel[i][0].hypot(p.vel[i][1]);
+            let scale = -coefficient * h * speed * dt;
+            let mut delta = [scale * grad_c[0], scale * grad_c[1]];
+            let len = delta[0].hypot(delta[1]);
+            if len > cap {
+                delta = [delta[0] * cap / len, delta[1] * cap / len];
+            }
+            *d = delta;
+        });
     let p = particles;
     let kind = &p.kind;
     let (shift, grad_u) = (&*shift, &*grad_u);
