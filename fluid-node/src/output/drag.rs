@@ -361,11 +361,23 @@ impl Output for Drag {
         }
         let png = self.out_dir.join("drag_coefficient.png");
         let chart_csv = self.out_dir.join("drag_coefficient_chart.csv");
-        let spec = ChartSpec::new(
+        let mut spec = ChartSpec::new(
             format!("{}: drag coefficient C_D = -2 F·û / (ρ U² D)", self.scene),
             "t_r = U t / R",
             "C_D",
         );
+        // The start's spike (the added mass times U/Δt) would flatten the
+        // rest: the y axis shows t_r ≥ 1/2, the CSV keeps every point.
+        let shown = series
+            .iter()
+            .flat_map(|s| s.points.iter())
+            .filter(|(t_r, cd)| *t_r >= 0.5 && cd.is_finite())
+            .map(|p| p.1);
+        let (lo, hi) = shown.fold((0.0_f64, 0.0_f64), |(lo, hi), v| (lo.min(v), hi.max(v)));
+        if hi > lo {
+            let pad = 0.05 * (hi - lo);
+            spec.y_range = Some((lo - pad, hi + pad));
+        }
         write_line_chart(&png, &chart_csv, &spec, &series)?;
         run.files.extend([png, chart_csv]);
         Ok(())
