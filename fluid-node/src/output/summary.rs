@@ -184,18 +184,28 @@ pub struct VortexComparison {
     pub distance: f64,
 }
 
-/// What a free swimmer reached, for `summary.json`.
+/// What an undulating body did, for `summary.json` `swimming`: the speed a
+/// free swimmer reached, and for every undulating body (prescribed ones too)
+/// what swimmers are judged by, over the whole periods after the first two
+/// (README, "What swimmers are judged by"). A quantity that the run does not
+/// define is null: the speed of a body held in place, and with it the
+/// Froude efficiency, Strouhal number and cost of transport; any of them
+/// when the run is shorter than three periods.
 #[derive(Debug, Clone, Serialize)]
 pub struct SwimmerSummary {
     pub body: String,
+    /// True for a free swimmer (its rigid motion comes from the fluid's force).
+    pub free: bool,
     /// V = λ/T of its undulation.
     pub wave_speed: f64,
-    /// T of its undulation.
+    /// T of its undulation (the scene's).
     pub period: f64,
-    /// The rigid motion at the end.
-    pub end: RigidMotion,
-    /// |X(end) − X(0)|.
-    pub distance: f64,
+    /// M = ρ_b Σ V_j, the body's mass (ρ_b = ρ for a prescribed body).
+    pub mass: f64,
+    /// The rigid motion at the end (free swimmers).
+    pub end: Option<RigidMotion>,
+    /// |X(end) − X(0)| (free swimmers).
+    pub distance: Option<f64>,
     /// Ū over the last period (null when the run is shorter than T).
     pub mean_speed: Option<f64>,
     /// Ū / V.
@@ -206,8 +216,35 @@ pub struct SwimmerSummary {
     pub change_over_last_period: Option<f64>,
     /// First time Ū reached 95 % of its final value.
     pub time_to_95_percent: Option<f64>,
-    /// Largest instantaneous speed |U| of the centre of mass.
-    pub max_speed: f64,
+    /// Largest instantaneous speed |U| of the centre of mass (free swimmers).
+    pub max_speed: Option<f64>,
+    /// [2T, K T], the whole periods after the first two that the means
+    /// below are taken over (K = ⌊t_end/T⌋ ≥ 3); null when the run is shorter.
+    pub window: Option<[f64; 2]>,
+    /// K − 2, the periods in the window.
+    pub periods: usize,
+    /// Ū_w = |X(KT) − X(2T)| / ((K − 2) T), the swimming speed over the window (free swimmers).
+    pub speed_mean: Option<f64>,
+    /// ⟨T⟩, T = F·ê the fluid's force along the swimming direction ê.
+    pub thrust_mean: Option<f64>,
+    /// √⟨T²⟩.
+    pub thrust_rms: Option<f64>,
+    /// ⟨T_p⟩, T_p = F_p·ê the pressure part of the thrust.
+    pub thrust_pressure_mean: Option<f64>,
+    /// √⟨L²⟩, L = F·n̂ the force across ê.
+    pub lateral_rms: Option<f64>,
+    /// ⟨P⟩, P the power the body spends on the fluid (`forces.csv` `power`).
+    pub power_mean: Option<f64>,
+    /// The mean over the window's periods of the peak-to-peak lateral excursion of the tail.
+    pub tail_excursion: Option<f64>,
+    /// ⟨T_p⟩ Ū_w / ⟨P⟩ (free swimmers).
+    pub froude_efficiency: Option<f64>,
+    /// f A_pp / Ū_w, f = 1/T, A_pp = `tail_excursion` (free swimmers).
+    pub strouhal: Option<f64>,
+    /// ⟨P⟩ / (M Ū_w): energy per unit mass and distance (free swimmers).
+    pub cost_of_transport: Option<f64>,
+    /// ⟨T⟩ / ⟨P⟩ (prescribed bodies): net thrust per unit input power.
+    pub thrust_per_power: Option<f64>,
 }
 
 impl Summary {
