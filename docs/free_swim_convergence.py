@@ -7,7 +7,7 @@ the last period and over t = 4–8, and the swimming metrics of `summary.json`
 `swimming`; then, for the finest three spacings that finished at one CFL,
 the Richardson estimate of the converged speed and its observed order.
 
-    python3 docs/free_swim_convergence.py --dx 0.05 0.04 0.03 0.025 --cfl 0.25 0.125
+    python3 docs/free_swim_convergence.py --dx 0.05 0.04 0.03333333333333333 0.025 --cfl 0.25 0.125
 """
 
 import argparse
@@ -60,22 +60,29 @@ def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--tisph", type=Path, default=REPO / "target" / "release" / "tisph")
     p.add_argument("--out", type=Path, default=REPO / "out" / "free_swim_convergence")
-    p.add_argument("--dx", type=float, nargs="+", default=[0.05, 0.04, 0.03, 0.025])
+    # Spacings that divide the 10 × 2 tank (1/30 is written 0.03333333333333333).
+    p.add_argument("--dx", type=float, nargs="+", default=[0.05, 0.04, 1 / 30, 0.025])
     p.add_argument("--cfl", type=float, nargs="+", default=[0.25, 0.125])
     p.add_argument("--end", type=float, default=8.0)
     p.add_argument("--set", action="append", default=[])
+    p.add_argument("--reuse", action="store_true", help="take a run whose summary.json is already in --out")
     args = p.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     rows = []
     for cfl in args.cfl:
         for dx in args.dx:
-            out = args.out / f"dx{dx}_cfl{cfl}"
+            out = args.out / f"dx{dx:.4g}_cfl{cfl}"
             command = [str(args.tisph), "run", "fish_free_swim", "--standalone", "--quiet", "--out", str(out)]
             for s in [f"resolution.dx={dx}", f"solver.cfl={cfl}", f"time.end={args.end}",
                       "output.frames=0", "output.png=false"] + args.set:
                 command += ["--set", s]
-            print(" ".join(command), flush=True)
-            subprocess.run(command, capture_output=True)
+            if args.reuse and (out / "summary.json").exists():
+                print(f"reusing {out}", flush=True)
+            else:
+                print(" ".join(command), flush=True)
+                done = subprocess.run(command, capture_output=True, text=True)
+                if not (out / "summary.json").exists():
+                    raise SystemExit(f"no summary.json: {done.stderr.strip()}")
             s = json.loads((out / "summary.json").read_text())
             eel = s["swimming"][0]
             row = {

@@ -63,7 +63,7 @@ pub struct Summary {
     pub drag: Vec<DragSummary>,
     /// The force fit of each oscillating body.
     pub oscillation: Vec<OscillationSummary>,
-    /// The speed each free swimmer reached (see `body_motion.csv`).
+    /// What each undulating body did (see `swimming_periods.csv`, `body_motion.csv`, `swimming.csv`).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub swimming: Vec<SwimmerSummary>,
     pub outputs: Vec<String>,
