@@ -16,7 +16,7 @@
 //! `summary.json` holds (each output fills its part). Besides the observers,
 //! what they write that is not a picture (pictures come from the `pictures`
 //! crate): centreline profiles and the Ghia et al. comparison, the stream
-//! function and vortex centres, the free swimmers' motion, ParaView time
+//! function and vortex centres, what the swimmers did, ParaView time
 //! series (VTU + PVD).
 
 pub mod cavity;
