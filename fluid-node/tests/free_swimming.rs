@@ -113,7 +113,7 @@ fn free_swimmer_accelerates_from_rest_against_its_travelling_wave() {
         power / (eel.mass * u)
     ));
     // The pressure thrust drives it against the viscous drag: a Froude
-    // efficiency between 0 and 1 (0.1 measured).
+    // efficiency between 0 and 1 (0.06 measured).
     let eta = eel.froude_efficiency.unwrap();
     assert!(eta > 0.0 && eta < 1.0, "{eta}");
     assert!(close(eta, eel.thrust_pressure_mean.unwrap() * u / power));
