@@ -1,9 +1,10 @@
 #!/usr/bin/env python3
 """The refinement table of the README (section "Forces on a body"): every
 scene with a body, on isph-fem and on wcsph, at its default dx, half and a
-quarter of it. The default and the half spacing run to t = 1 (or the
-scene's end, if sooner); the quarter spacing runs for about 15 steps of the
-scheme's time-step limit (its cost grows as dx^-3 to t = 1). Writes
+quarter of it. The default and the half spacing run to t = 1 or for about 15
+steps of the scheme's CFL limit, whichever is longer (never past the scene's
+end); the quarter spacing runs for about 15 steps (its cost grows as dx^-3
+to t = 1). Writes
 docs/refinement.csv and prints the table.
 
     cargo build --release && python3 docs/refinement.py [--reuse] [scene ...]
@@ -54,10 +55,9 @@ def main():
         for scheme in SCHEMES:
             for factor in (1, 2, 4):
                 dx = dx0 / factor
-                end = min(1.0, config["time"]["end"])
-                if factor == 4:
-                    end = min(end, 15 * step_estimate(config, scheme, dx))
-                label = f"{scene}_{scheme}_dx{dx:g}"
+                fifteen = 15 * step_estimate(config, scheme, dx)
+                end = min(config["time"]["end"], max(1.0, fifteen) if factor < 4 else fifteen)
+                label = f"{scene}_{scheme}_dx{dx:g}_t{end:.4g}"
                 out = OUT / label
                 summary = out / "summary.json"
                 if not (reuse and summary.exists()):

@@ -31,13 +31,6 @@ fn run_once(dir: &Path, dx: f64, end: f64, standalone: bool) -> Result<Row> {
     let exe = std::env::current_exe()?;
     let mut c = Command::new(exe);
     c.args(["run", "fish_single", "--quiet"])
-        // The scheme the coupling figures were measured with.
-        .args([
-            "--set",
-            "solver.scheme=wcsph",
-            "--set",
-            "solver.shifting_coefficient=2",
-        ])
         .args(["--set", &format!("resolution.dx={dx}")])
         .args(["--set", &format!("time.end={end}")])
         .args(["--set", "output.png=false", "--set", "output.frames=0"])
