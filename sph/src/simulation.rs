@@ -751,28 +751,25 @@ impl Simulation {
         clock = Instant::now();
         // 6. Corrector u^{n+1} = u* − Δt/ρ ∇p (thesis eq. 3.0.19).
         let rho0 = self.config.fluid.density;
-        {
-            let s = &self.scratch;
-            let p = &mut self.particles;
-            let kind = &p.kind;
-            p.vel
-                .par_iter_mut()
-                .zip(p.acc.par_iter_mut())
-                .enumerate()
-                .for_each(|(i, (v, a))| {
-                    if kind[i] != Kind::Fluid {
-                        return;
-                    }
-                    let (us, g, uo) = (s.u_star[i], s.grad_p[i], s.u_old[i]);
-                    let un = [us[0] - dt / rho0 * g[0], us[1] - dt / rho0 * g[1]];
-                    *a = [(un[0] - uo[0]) / dt, (un[1] - uo[1]) / dt];
-                    *v = un;
-                });
-        }
+        let s = &self.scratch;
+        correct_fluid(
+            &mut self.particles,
+            Some(&s.u_star),
+            &s.grad_p,
+            &s.u_old,
+            dt,
+            rho0,
+        );
         lap(&mut clock, &mut self.timing.integration);
-        // 6b. Passes near the bodies (`pressure.body_passes`).
-        for _ in 0..self.config.pressure.body_passes {
-            self.body_pass(dt, walls)?;
+        // 6b. Passes near the bodies (`pressure.body_passes`), all within the
+        // same boxes: the bodies do not move within the step.
+        if self.config.pressure.body_passes > 0 && !self.bodies.is_empty() {
+            let region = self
+                .bodies
+                .bounds(BODY_PASS_REACH_OVER_DX * self.config.resolution.dx);
+            for _ in 0..self.config.pressure.body_passes {
+                self.body_pass(dt, walls, &region)?;
+            }
         }
         clock = Instant::now();
         self.compute_body_forces();
@@ -831,15 +828,15 @@ impl Simulation {
     /// divergence of the corrected velocity (body particles at t_{n+1}) less
     /// the density-invariant target, at the fluid particles within
     /// [`BODY_PASS_REACH_OVER_DX`] spacings of a body, projected out again.
-    fn body_pass(&mut self, dt: f64, walls: Walls) -> Result<(), SimError> {
-        if self.bodies.is_empty() {
-            return Ok(());
-        }
+    /// `region` is the bodies' boxes grown by that reach.
+    fn body_pass(
+        &mut self,
+        dt: f64,
+        walls: Walls,
+        region: &[[[f64; 2]; 2]],
+    ) -> Result<(), SimError> {
         let mut clock = Instant::now();
         let n = self.particles.len();
-        let region = self
-            .bodies
-            .bounds(BODY_PASS_REACH_OVER_DX * self.config.resolution.dx);
         let s = &mut self.scratch;
         s.pass_u.resize(n, [0.0; 2]);
         s.pass_div.resize(n, 0.0);
@@ -857,7 +854,7 @@ impl Simulation {
             Walls::Included => &self.renorm,
             Walls::Excluded => &s.renorm_source,
         };
-        let near = |i: usize| in_any_box(&region, p.pos[i]);
+        let near = |i: usize| in_any_box(region, p.pos[i]);
         with_kernel!(self.kernel, |k| operators::divergence_where(
             &k,
             &self.cells,
@@ -892,7 +889,7 @@ impl Simulation {
                 &input,
                 &s.pass_div,
                 dt,
-                &region,
+                region,
                 &mut s.pass_grad_p,
                 &mut s.pass_p,
                 &mut self.timing,
@@ -903,21 +900,10 @@ impl Simulation {
             })?;
         let mut clock = Instant::now();
         let p = &mut self.particles;
-        let kind = &p.kind;
-        p.vel
-            .par_iter_mut()
-            .zip(p.acc.par_iter_mut())
-            .zip(p.p.par_iter_mut())
-            .enumerate()
-            .for_each(|(i, ((v, a), pressure))| {
-                *pressure += s.pass_p[i];
-                if kind[i] != Kind::Fluid {
-                    return;
-                }
-                let (g, uo) = (s.pass_grad_p[i], s.u_old[i]);
-                *v = [v[0] - dt / rho0 * g[0], v[1] - dt / rho0 * g[1]];
-                *a = [(v[0] - uo[0]) / dt, (v[1] - uo[1]) / dt];
-            });
+        p.p.par_iter_mut()
+            .zip(&s.pass_p)
+            .for_each(|(pressure, pass)| *pressure += pass);
+        correct_fluid(p, None, &s.pass_grad_p, &s.u_old, dt, rho0);
         lap(&mut clock, &mut self.timing.integration);
         Ok(())
     }
@@ -1063,6 +1049,33 @@ impl Simulation {
             Integrator::Projection(_) => None,
         }
     }
+}
+
+/// The corrector at the fluid particles: u = base − (Δt/ρ0) ∇p, `base` u*
+/// (None: the velocity itself, for a pass after the first correction), and
+/// the acceleration (u − u_old)/Δt over the step.
+fn correct_fluid(
+    p: &mut Particles,
+    base: Option<&[[f64; 2]]>,
+    grad_p: &[[f64; 2]],
+    u_old: &[[f64; 2]],
+    dt: f64,
+    rho0: f64,
+) {
+    let kind = &p.kind;
+    p.vel
+        .par_iter_mut()
+        .zip(p.acc.par_iter_mut())
+        .enumerate()
+        .for_each(|(i, (v, a))| {
+            if kind[i] != Kind::Fluid {
+                return;
+            }
+            let (b, g, uo) = (base.map_or(*v, |u| u[i]), grad_p[i], u_old[i]);
+            let un = [b[0] - dt / rho0 * g[0], b[1] - dt / rho0 * g[1]];
+            *a = [(un[0] - uo[0]) / dt, (un[1] - uo[1]) / dt];
+            *v = un;
+        });
 }
 
 /// How far from a body (bounding box, in spacings) the passes near the

@@ -8,7 +8,7 @@
 //! error over t_r ∈ [1, 5] goes to `summary.json` `drag`.
 
 use super::observer::{Output, OutputError, RunContext, StepDone};
-use super::oscillation::AddedMassReference;
+use super::oscillation::{AddedMassReference, area};
 use super::summary::{DragSummary, Summary};
 use anyhow::Context;
 use pictures::chart::{ChartSpec, Series, SeriesStyle, write_line_chart};
@@ -267,14 +267,8 @@ impl Drag {
                     across: size[1] * along[0].abs() + size[0] * along[1].abs(),
                     added_mass: added_mass
                         .filter(|_| impulsive_cylinder(config, body))
-                        .map(|r| {
-                            r.ca_potential
-                                * config.fluid.density
-                                * std::f64::consts::PI
-                                * 0.25
-                                * d
-                                * d
-                        }),
+                        .zip(area(&body.shape))
+                        .map(|(r, area)| r.ca_potential * config.fluid.density * area),
                     reference,
                     history: Vec::new(),
                 })

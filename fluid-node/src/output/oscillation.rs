@@ -121,7 +121,7 @@ pub fn references(
 }
 
 /// The area A of a body's outline, for C_a = m_a / (ρ A) (None for a slender body).
-fn area(shape: &Shape) -> Option<f64> {
+pub(super) fn area(shape: &Shape) -> Option<f64> {
     match *shape {
         Shape::Cylinder { radius } => Some(PI * radius * radius),
         Shape::Block { size } => Some(size[0] * size[1]),
@@ -232,7 +232,8 @@ impl BodyOscillation {
         Fit::of(&samples)
     }
 
-    fn summary(&self, density: f64, viscosity: f64) -> OscillationSummary {
+    /// The summary of the run, with `fit` = [`Self::fit`].
+    fn summary(&self, fit: Option<Fit>, density: f64, viscosity: f64) -> OscillationSummary {
         let window = self.window();
         let periods = window
             .last()
@@ -241,7 +242,7 @@ impl BodyOscillation {
             .diameter
             .map(|d| d * d / (viscosity * self.period))
             .filter(|b| b.is_finite());
-        let fit = (periods >= 1.0).then(|| self.fit()).flatten();
+        let fit = fit.filter(|_| periods >= 1.0);
         let stats = fit.map(|fit| {
             let n = window.len() as f64;
             let mean = window.iter().map(|h| h[3]).sum::<f64>() / n;
@@ -402,7 +403,7 @@ impl Output for Oscillation {
             }
             summary
                 .oscillation
-                .push(body.summary(self.density, self.viscosity));
+                .push(body.summary(fit, self.density, self.viscosity));
         }
         let csv = self.out_dir.join("oscillation.csv");
         std::fs::write(&csv, rows).with_context(|| format!("writing {}", csv.display()))?;
