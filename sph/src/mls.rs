@@ -21,7 +21,7 @@
 //! fluid particles around a point (the wall flux, the pressure at a body's
 //! surface samples, the velocity probes of `sampling`).
 
-use crate::neighbours::CellList;
+use crate::neighbours::{Band, CellList};
 use crate::particles::{Kind, Particles};
 
 /// Default for [`MlsSettings::min_reciprocal_condition`].
@@ -335,29 +335,40 @@ fn solve_if_well_conditioned<const N: usize, const L: usize>(
     b: &[[f64; L]; N],
     min_rcond: f64,
 ) -> ([[f64; L]; N], [bool; L]) {
+    // Every loop runs over 0..N and masks by its indices, so that each has a
+    // constant trip count and the compiler unrolls the whole factorisation
+    // into straight-line code in registers (the triangular bounds kept it a
+    // loop nest over the stack); the arithmetic and its order are the
+    // textbook's.
     let mut l = [[[0.0; L]; N]; N];
     let mut inv_diag = [[0.0; L]; N];
     let mut positive = [true; L];
     for j in 0..N {
         let mut d = a[j][j];
-        for k in 0..j {
-            for s in 0..L {
-                d[s] -= l[j][k][s] * l[j][k][s];
+        for k in 0..N {
+            if k < j {
+                for s in 0..L {
+                    d[s] -= l[j][k][s] * l[j][k][s];
+                }
             }
         }
         for s in 0..L {
             positive[s] &= d[s] > 0.0;
             inv_diag[j][s] = 1.0 / d[s].sqrt();
         }
-        for i in j + 1..N {
-            let mut t = a[i][j];
-            for k in 0..j {
-                for s in 0..L {
-                    t[s] -= l[i][k][s] * l[j][k][s];
+        for i in 0..N {
+            if i > j {
+                let mut t = a[i][j];
+                for k in 0..N {
+                    if k < j {
+                        for s in 0..L {
+                            t[s] -= l[i][k][s] * l[j][k][s];
+                        }
+                    }
                 }
-            }
-            for s in 0..L {
-                l[i][j][s] = t[s] * inv_diag[j][s];
+                for s in 0..L {
+                    l[i][j][s] = t[s] * inv_diag[j][s];
+                }
             }
         }
     }
@@ -369,16 +380,20 @@ fn solve_if_well_conditioned<const N: usize, const L: usize>(
         for s in 0..L {
             trace_inverse[s] += column[j][s] * column[j][s];
         }
-        for i in j + 1..N {
-            let mut t = [0.0; L];
-            for k in j..i {
-                for s in 0..L {
-                    t[s] += l[i][k][s] * column[k][s];
+        for i in 0..N {
+            if i > j {
+                let mut t = [0.0; L];
+                for k in 0..N {
+                    if k >= j && k < i {
+                        for s in 0..L {
+                            t[s] += l[i][k][s] * column[k][s];
+                        }
+                    }
                 }
-            }
-            for s in 0..L {
-                column[i][s] = -t[s] * inv_diag[i][s];
-                trace_inverse[s] += column[i][s] * column[i][s];
+                for s in 0..L {
+                    column[i][s] = -t[s] * inv_diag[i][s];
+                    trace_inverse[s] += column[i][s] * column[i][s];
+                }
             }
         }
     }
@@ -394,9 +409,11 @@ fn solve_if_well_conditioned<const N: usize, const L: usize>(
     let mut y = [[0.0; L]; N];
     for i in 0..N {
         let mut t = b[i];
-        for k in 0..i {
-            for s in 0..L {
-                t[s] -= l[i][k][s] * y[k][s];
+        for k in 0..N {
+            if k < i {
+                for s in 0..L {
+                    t[s] -= l[i][k][s] * y[k][s];
+                }
             }
         }
         for s in 0..L {
@@ -406,9 +423,11 @@ fn solve_if_well_conditioned<const N: usize, const L: usize>(
     let mut x = [[0.0; L]; N];
     for i in (0..N).rev() {
         let mut t = y[i];
-        for k in i + 1..N {
-            for s in 0..L {
-                t[s] -= l[k][i][s] * x[k][s];
+        for k in 0..N {
+            if k > i {
+                for s in 0..L {
+                    t[s] -= l[k][i][s] * x[k][s];
+                }
             }
         }
         for s in 0..L {
@@ -491,8 +510,10 @@ impl MomentLanes {
 
 /// The moment sums at `x` over the particles within `radius`, binned in
 /// `cells` at the positions `pos` (a non-finite position takes no part),
-/// particle j carrying `value[j]`. Candidates are filtered run by run of the
-/// cell list into blocks, and each block's weights and moments are evaluated
+/// particle j carrying `value[j]`; `bands` are the rows of cells that the
+/// disc about x reaches ([`CellList::for_each_band`] at x's height), or
+/// None to find them here. Candidates are filtered run by run of the cell
+/// list into blocks, and each block's weights and moments are evaluated
 /// four sources at a time.
 #[inline(always)]
 fn moments_over_particles(
@@ -501,6 +522,7 @@ fn moments_over_particles(
     value: &[f64],
     radius: f64,
     x: [f64; 2],
+    bands: Option<&[Band]>,
 ) -> MomentSums {
     let inv_radius = 1.0 / radius;
     let r2max = radius * radius;
@@ -511,7 +533,7 @@ fn moments_over_particles(
     let mut dy = [0.0; SOURCE_BLOCK];
     let mut u = [0.0; SOURCE_BLOCK];
     let mut kept = 0;
-    cells.for_each_run_within(x, radius, |first, end, shift| {
+    let mut gather = |first: usize, end: usize, shift: [f64; 2]| {
         for (p, &v) in pos[first..end].iter().zip(&value[first..end]) {
             let o = [(p[0] + shift[0]) - x[0], (p[1] + shift[1]) - x[1]];
             // Every candidate written, kept by advancing only when inside.
@@ -524,7 +546,15 @@ fn moments_over_particles(
                 kept = 0;
             }
         }
-    });
+    };
+    match bands {
+        Some(bands) => {
+            for band in bands {
+                cells.for_each_run_in_band(band, x[0], &mut gather);
+            }
+        }
+        None => cells.for_each_run_within(x, radius, &mut gather),
+    }
     let padded = kept.div_ceil(LANES) * LANES;
     dx[kept..padded].fill(2.0 * radius);
     dy[kept..padded].fill(0.0);
@@ -533,12 +563,18 @@ fn moments_over_particles(
     lanes.total()
 }
 
+/// Rows of cells a batch of [`fit_batch`] targets at one height shares (a
+/// radius of 3 dx reaches 6 rows of the projection's cells; a wider one
+/// finds its rows target by target).
+const SHARED_BANDS: usize = 16;
+
 /// MLS fits at up to [`FIT_BATCH`] `targets` over the particles within
 /// `settings.radius`, binned in `cells` at the positions `pos` (a particle
 /// with a non-finite position takes no part), particle j carrying `value[j]`;
 /// entry k is the fit at `targets[k]`, `None` beyond them. The same fit as
 /// adding those particles in cell order to an [`MlsAccumulator`], up to the
-/// order of the sums.
+/// order of the sums. Targets at one height (a row of FEM nodes) share the
+/// rows of cells their discs reach.
 #[inline(always)]
 pub fn fit_batch(
     cells: &CellList,
@@ -548,9 +584,23 @@ pub fn fit_batch(
     targets: &[[f64; 2]],
 ) -> [Option<MlsFit>; FIT_BATCH] {
     assert!(targets.len() <= FIT_BATCH, "at most {FIT_BATCH} targets");
+    let radius = settings.radius;
+    let mut bands = [Band::default(); SHARED_BANDS];
+    let mut count = 0;
+    if let Some(first) = targets.first()
+        && targets.iter().all(|t| t[1] == first[1])
+    {
+        cells.for_each_band(first[1], radius, |band| {
+            if count < SHARED_BANDS {
+                bands[count] = band;
+            }
+            count += 1;
+        });
+    }
+    let shared = (count > 0 && count <= SHARED_BANDS).then_some(&bands[..count]);
     let mut sums = [MomentSums::default(); FIT_BATCH];
     for (s, &x) in sums.iter_mut().zip(targets) {
-        *s = moments_over_particles(cells, pos, value, settings.radius, x);
+        *s = moments_over_particles(cells, pos, value, radius, x, shared);
     }
     fit_sums(
         &sums,

@@ -23,6 +23,8 @@ use rayon::prelude::*;
 pub struct CellList {
     origin: [f64; 2],
     cell: [f64; 2],
+    /// 1 / cell, for the searches.
+    inv_cell: [f64; 2],
     n: [usize; 2],
     /// Period of each axis (None = not periodic).
     period: [Option<f64>; 2],
@@ -141,6 +143,7 @@ impl CellList {
         Self {
             origin: lo,
             cell,
+            inv_cell: [1.0 / cell[0], 1.0 / cell[1]],
             n,
             period,
             start: vec![0; n[0] * n[1] + 1],
@@ -503,10 +506,22 @@ impl CellList {
         radius: f64,
         mut f: F,
     ) {
+        self.for_each_band(x[1], radius, |band| {
+            self.for_each_run_in_band(&band, x[0], &mut f)
+        });
+    }
+
+    /// Calls `f(band)` for each row of cells, in order, that the disc of
+    /// `radius` (widened by the drift since the binning) about any point at
+    /// height `y` reaches: what [`CellList::for_each_run_within`] needs of
+    /// the disc that does not depend on the abscissa, so that targets at one
+    /// height share it ([`CellList::for_each_run_in_band`] does the rest).
+    #[inline(always)]
+    pub fn for_each_band<F: FnMut(Band)>(&self, y: f64, radius: f64, mut f: F) {
         let radius = radius + self.drift;
         let reach = [
-            (radius / self.cell[0]).ceil() as isize,
-            (radius / self.cell[1]).ceil() as isize,
+            (radius * self.inv_cell[0]).ceil() as isize,
+            (radius * self.inv_cell[1]).ceil() as isize,
         ];
         for a in 0..2 {
             assert!(
@@ -514,44 +529,38 @@ impl CellList {
                 "search radius {radius} too large for periodic axis {a}"
             );
         }
-        let (nx, ny) = (self.n[0] as isize, self.n[1] as isize);
-        // Cell index of a coordinate along an axis, before clamping: cell_of
-        // is this clamped to the grid, and both are monotone in the coordinate.
-        let index = |a: usize, u: f64| ((u - self.origin[a]) / self.cell[a]).floor() as isize;
-        // Bands (rows or columns) from u − radius to u + radius: on a bounded
-        // axis clamped as cell_of clamps (so particles binned into an edge
-        // band from outside the grid are found), on a periodic one about the
-        // band of u, to be wrapped.
-        let bands = |a: usize, n: isize| match self.period[a] {
+        let ny = self.n[1] as isize;
+        // Rows from y − radius to y + radius: on a bounded axis clamped as
+        // cell_of clamps (so particles binned into an edge row from outside
+        // the grid are found), on a periodic one about the row of y, to be
+        // wrapped.
+        let slack = self.slack();
+        let (row_first, row_last) = match self.period[1] {
             None => (
-                index(a, x[a] - radius).clamp(0, n - 1),
-                index(a, x[a] + radius).clamp(0, n - 1),
+                self.index(1, y - radius - slack).clamp(0, ny - 1),
+                self.index(1, y + radius + slack).clamp(0, ny - 1),
             ),
             Some(_) => {
-                let c = index(a, x[a]).clamp(0, n - 1);
-                (c - reach[a], c + reach[a])
+                let c = self.index(1, y).clamp(0, ny - 1);
+                (c - reach[1], c + reach[1])
             }
         };
-        // A hair of slack on the trimming, against the rounding of the band
-        // edges; the caller's distance test is exact.
-        let slack = 1e-9 * (self.cell[0] + self.cell[1]);
         let r2max = radius * radius;
-        let (row_first, row_last) = bands(1, ny);
         for band in row_first..=row_last {
             let (row, sy) = match self.period[1] {
                 Some(l) if band < 0 => (band + ny, -l),
                 Some(l) if band >= ny => (band - ny, l),
                 _ => (band, 0.0),
             };
-            // Distance from x to the band (the edge rows of a bounded axis
+            // Distance from y to the row (the edge rows of a bounded axis
             // reach to infinity: cell_of clamps into them).
             let lo = self.origin[1] + band as f64 * self.cell[1];
             let hi = lo + self.cell[1];
             let bounded = self.period[1].is_none();
-            let gap = if x[1] < lo && !(bounded && row == 0) {
-                lo - x[1]
-            } else if x[1] > hi && !(bounded && row == ny - 1) {
-                x[1] - hi
+            let gap = if y < lo && !(bounded && row == 0) {
+                lo - y
+            } else if y > hi && !(bounded && row == ny - 1) {
+                y - hi
             } else {
                 0.0
             };
@@ -559,38 +568,84 @@ impl CellList {
             if gap * gap >= r2max {
                 continue;
             }
-            // Columns whose cells the disc reaches in this band.
-            let half = (r2max - gap * gap).sqrt() + slack;
-            let base = row as usize * self.n[0];
-            match self.period[0] {
-                None => {
-                    let first = index(0, x[0] - half).clamp(0, nx - 1) as usize;
-                    let last = index(0, x[0] + half).clamp(0, nx - 1) as usize;
-                    f(
-                        self.start[base + first] as usize,
-                        self.start[base + last + 1] as usize,
-                        [0.0, sy],
-                    );
-                }
-                Some(l) => {
-                    let c = index(0, x[0]).clamp(0, nx - 1);
-                    let first = index(0, x[0] - half).max(c - reach[0]);
-                    let last = index(0, x[0] + half).min(c + reach[0]);
-                    for col in first..=last {
-                        let (col, sx) = if col < 0 {
-                            (col + nx, -l)
-                        } else if col >= nx {
-                            (col - nx, l)
-                        } else {
-                            (col, 0.0)
-                        };
-                        let c = base + col as usize;
-                        f(self.start[c] as usize, self.start[c + 1] as usize, [sx, sy]);
-                    }
+            f(Band {
+                base: row as usize * self.n[0],
+                shift_y: sy,
+                half: (r2max - gap * gap).sqrt() + slack,
+                reach_x: reach[0],
+            });
+        }
+    }
+
+    /// Calls `f(first, end, shift)` for the runs of `band` (from
+    /// [`CellList::for_each_band`]) that hold every particle of the band
+    /// within the disc's half-width of the abscissa `x`.
+    #[inline(always)]
+    pub fn for_each_run_in_band<F: FnMut(usize, usize, [f64; 2])>(
+        &self,
+        band: &Band,
+        x: f64,
+        mut f: F,
+    ) {
+        let nx = self.n[0] as isize;
+        let (base, half, sy) = (band.base, band.half, band.shift_y);
+        match self.period[0] {
+            None => {
+                let first = self.index(0, x - half).clamp(0, nx - 1) as usize;
+                let last = self.index(0, x + half).clamp(0, nx - 1) as usize;
+                f(
+                    self.start[base + first] as usize,
+                    self.start[base + last + 1] as usize,
+                    [0.0, sy],
+                );
+            }
+            Some(l) => {
+                let c = self.index(0, x).clamp(0, nx - 1);
+                let first = self.index(0, x - half).max(c - band.reach_x);
+                let last = self.index(0, x + half).min(c + band.reach_x);
+                for col in first..=last {
+                    let (col, sx) = if col < 0 {
+                        (col + nx, -l)
+                    } else if col >= nx {
+                        (col - nx, l)
+                    } else {
+                        (col, 0.0)
+                    };
+                    let c = base + col as usize;
+                    f(self.start[c] as usize, self.start[c + 1] as usize, [sx, sy]);
                 }
             }
         }
     }
+
+    /// Cell index of a coordinate along axis `a`, before clamping: cell_of
+    /// is this clamped to the grid (up to the rounding of a product against
+    /// a quotient, which the searches' slack covers), and both are monotone
+    /// in the coordinate.
+    #[inline(always)]
+    fn index(&self, a: usize, u: f64) -> isize {
+        ((u - self.origin[a]) * self.inv_cell[a]).floor() as isize
+    }
+
+    /// A hair of slack on the trimming of the searches, against the rounding
+    /// of the cell edges; the callers' distance tests are exact.
+    #[inline(always)]
+    fn slack(&self) -> f64 {
+        1e-9 * (self.cell[0] + self.cell[1])
+    }
+}
+
+/// A row of cells that a search disc reaches (see [`CellList::for_each_band`]).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Band {
+    /// Index of the row's first cell.
+    base: usize,
+    /// Shift of r_j that brings a periodic image of the row next to the disc.
+    shift_y: f64,
+    /// Half-width of the disc within the row, with the slack.
+    half: f64,
+    /// Cells the radius spans along x (the bound of a periodic x axis).
+    reach_x: isize,
 }
 
 /// Room in a chunk for what it held last time and an eighth more, so that
