@@ -77,9 +77,8 @@ pub fn frame_vorticity(frame: &ParticleFrame, dx: f64) -> Vec<f64> {
     let mut cells = CellList::new(lo, hi, kernel.support(), [None, None]);
     particles.permute(cells.sort_order(&particles.pos));
     cells.build_pairs(&particles.pos);
-    let omega = with_kernel!(kernel, |k| operators::particle_vorticity(
-        &k, &cells, &particles
-    ));
+    with_kernel!(kernel, |k| cells.weigh_pairs(&k));
+    let omega = operators::particle_vorticity(&cells, &particles);
     let mut in_frame_order = vec![0.0; omega.len()];
     for (&id, w) in particles.id.iter().zip(omega) {
         in_frame_order[id as usize] = w;

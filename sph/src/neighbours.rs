@@ -16,6 +16,7 @@
 // Index loops over cell ranges read clearer than iterator chains here.
 #![allow(clippy::needless_range_loop)]
 
+use crate::kernel::Kernel;
 use rayon::prelude::*;
 
 /// Cell binning of the particle positions, and their neighbours.
@@ -45,6 +46,9 @@ pub struct CellList {
     pairs: Vec<PairChunk>,
     /// Particle count of the pair list.
     listed: usize,
+    /// Whether the pairs of the last build carry their kernel gradient
+    /// factor ([`CellList::weigh_pairs`]).
+    weighed: bool,
     /// Shift of r_j of each periodic image code of a candidate (see
     /// [`image_code`]; codes 9 to 15 unused).
     images: [[f64; 2]; 16],
@@ -68,6 +72,9 @@ struct PairChunk {
     j: Vec<u32>,
     /// r_ij = r_i − r_j, periodic images resolved (pairs only).
     r: Vec<[f64; 2]>,
+    /// The kernel's F(|r_ij|) = W'(r)/r of each pair, once per build
+    /// ([`CellList::weigh_pairs`]; pairs only).
+    f: Vec<f64>,
 }
 
 /// Bits of a candidate that hold the index j; the 4 above are its image.
@@ -155,6 +162,7 @@ impl CellList {
             drift: 0.0,
             pairs: Vec::new(),
             listed: 0,
+            weighed: false,
             images,
             keys: Vec::new(),
             next_slot: Vec::new(),
@@ -293,6 +301,7 @@ impl CellList {
     pub fn build_pairs(&mut self, pos: &[[f64; 2]]) {
         debug_assert_eq!(pos.len(), self.binned.len(), "positions of another binning");
         self.listed = pos.len();
+        self.weighed = false;
         if self.skin == 0.0 {
             // Without a skin the candidates are the pairs.
             debug_assert_eq!(pos, &self.binned[..], "the binning no longer holds");
@@ -423,6 +432,42 @@ impl CellList {
         });
     }
 
+    /// Evaluates the kernel's gradient factor F(|r_ij|) once for every pair
+    /// of the last [`CellList::build_pairs`], for the passes of the step
+    /// that read it ([`CellList::for_each_neighbour_gradient`]) instead of
+    /// evaluating it each (its square root and divisions are most of what a
+    /// pair costs).
+    pub fn weigh_pairs<K: Kernel>(&mut self, kernel: &K) {
+        let weight = |_: usize, r2: f64| kernel.grad_factor(r2.sqrt());
+        self.pairs.par_iter_mut().for_each(|chunk| {
+            chunk.f.clear();
+            chunk.f.resize(chunk.j.len(), 0.0);
+            weigh(&weight, &chunk.j, &chunk.r, &mut chunk.f);
+        });
+        self.weighed = true;
+    }
+
+    /// [`CellList::for_each_neighbour`] with the pair's gradient factor of
+    /// [`CellList::weigh_pairs`]: `f(j, r_ij, |r_ij|², F)`.
+    ///
+    /// # Panics
+    /// If the pairs of the last build were not weighed.
+    #[inline(always)]
+    pub fn for_each_neighbour_gradient<F: FnMut(usize, [f64; 2], f64, f64)>(
+        &self,
+        i: usize,
+        mut f: F,
+    ) {
+        assert!(self.weighed, "pairs read with F before weigh_pairs");
+        debug_assert!(i < self.listed, "particle {i} is not in the pair list");
+        let chunk = &self.pairs[i / PAIR_CHUNK];
+        let k = i % PAIR_CHUNK;
+        let (a, b) = (chunk.offsets[k] as usize, chunk.offsets[k + 1] as usize);
+        for ((&j, &r), &g) in chunk.j[a..b].iter().zip(&chunk.r[a..b]).zip(&chunk.f[a..b]) {
+            f(j as usize, r, r[0] * r[0] + r[1] * r[1], g);
+        }
+    }
+
     /// Number of listed pairs (each ordered pair once, self-pairs included).
     pub fn pair_count(&self) -> usize {
         self.pairs.iter().map(|c| c.j.len()).sum()
@@ -454,18 +499,54 @@ impl CellList {
         W: Fn(usize, f64) -> T,
         F: FnMut(usize, [f64; 2], f64, T),
     {
+        self.visit_weighted(i, false, weight, |j, r, r2, _, w| f(j, r, r2, w));
+    }
+
+    /// [`CellList::for_each_neighbour_weighted`] with the pair's gradient
+    /// factor of [`CellList::weigh_pairs`] as well: `f(j, r_ij, |r_ij|², F, weight)`.
+    ///
+    /// # Panics
+    /// If the pairs of the last build were not weighed.
+    #[inline(always)]
+    pub fn for_each_neighbour_gradient_weighted<T, W, F>(&self, i: usize, weight: W, f: F)
+    where
+        T: Copy + Default,
+        W: Fn(usize, f64) -> T,
+        F: FnMut(usize, [f64; 2], f64, f64, T),
+    {
+        assert!(self.weighed, "pairs read with F before weigh_pairs");
+        self.visit_weighted(i, true, weight, f);
+    }
+
+    /// The pairs of particle i in blocks: `weight` over a block, then `f(j,
+    /// r, r², F, weight)` in cell order (F = 0 unless `gradient`).
+    #[inline(always)]
+    fn visit_weighted<T, W, F>(&self, i: usize, gradient: bool, weight: W, mut f: F)
+    where
+        T: Copy + Default,
+        W: Fn(usize, f64) -> T,
+        F: FnMut(usize, [f64; 2], f64, f64, T),
+    {
         debug_assert!(i < self.listed, "particle {i} is not in the pair list");
         let chunk = &self.pairs[i / PAIR_CHUNK];
         let k = i % PAIR_CHUNK;
         let (a, b) = (chunk.offsets[k] as usize, chunk.offsets[k + 1] as usize);
         let mut weights = [T::default(); WEIGHT_BLOCK];
-        for (js, rs) in chunk.j[a..b]
+        for (block, (js, rs)) in chunk.j[a..b]
             .chunks(WEIGHT_BLOCK)
             .zip(chunk.r[a..b].chunks(WEIGHT_BLOCK))
+            .enumerate()
         {
             weigh(&weight, js, rs, &mut weights);
-            for ((&j, &r), &w) in js.iter().zip(rs).zip(&weights) {
-                f(j as usize, r, r[0] * r[0] + r[1] * r[1], w);
+            let first = a + block * WEIGHT_BLOCK;
+            let gradients = if gradient {
+                &chunk.f[first..first + js.len()]
+            } else {
+                &[]
+            };
+            for (n, ((&j, &r), &w)) in js.iter().zip(rs).zip(&weights).enumerate() {
+                let g = gradients.get(n).copied().unwrap_or(0.0);
+                f(j as usize, r, r[0] * r[0] + r[1] * r[1], g, w);
             }
         }
     }
@@ -656,6 +737,7 @@ fn refill(chunk: &mut PairChunk) {
     chunk.offsets.clear();
     chunk.j.clear();
     chunk.r.clear();
+    chunk.f.clear();
     if chunk.j.capacity() > want + want / 4 {
         chunk.j.shrink_to(want);
     }

@@ -1,6 +1,8 @@
 //! SPH operators over particle pairs (DESIGN §2). Each is a parallel loop over
 //! the particles that need it; each particle sums over its neighbours in cell
-//! order, so results do not depend on the thread count.
+//! order, so results do not depend on the thread count. The kernel gradient
+//! factor F of a pair is the one [`CellList::weigh_pairs`] evaluated once
+//! per build of the pairs.
 
 use crate::kernel::Kernel;
 use crate::neighbours::CellList;
@@ -25,13 +27,8 @@ pub(crate) fn apply(b: &Renorm, g: [f64; 2]) -> [f64; 2] {
 /// B_i = −(Σ_j V_j ∇_iW_ij r_ijᵀ)⁻¹ (thesis eqs. 3.0.22–3.0.28, the inverse of
 /// the whole 2×2 matrix), for every fluid particle; identity elsewhere and where
 /// the matrix is ill-conditioned. Returns the number of fallbacks.
-pub fn renormalisation<K: Kernel>(
-    k: &K,
-    cells: &CellList,
-    particles: &Particles,
-    out: &mut [Renorm],
-) -> usize {
-    renormalisation_over(k, cells, particles, Walls::Included, out)
+pub fn renormalisation(cells: &CellList, particles: &Particles, out: &mut [Renorm]) -> usize {
+    renormalisation_over(cells, particles, Walls::Included, out)
 }
 
 /// Whether wall particles take part in a sum (bodies and obstacles always do).
@@ -45,8 +42,7 @@ pub enum Walls {
 }
 
 /// [`renormalisation`] with or without the wall particles.
-pub fn renormalisation_over<K: Kernel>(
-    k: &K,
+pub fn renormalisation_over(
     cells: &CellList,
     particles: &Particles,
     walls: Walls,
@@ -59,52 +55,59 @@ pub fn renormalisation_over<K: Kernel>(
             if particles.kind[i] != Kind::Fluid {
                 return 0;
             }
-            // A = −Σ V_j F r r ᵀ (positive definite for a radial kernel, F < 0).
             let mut a = [0.0; 3];
-            cells.for_each_neighbour_weighted(
-                i,
-                |_, r2| k.grad_factor(r2.sqrt()),
-                |j, r, _r2, g| {
-                    if walls == Walls::Excluded && particles.kind[j] == Kind::Wall {
-                        return;
-                    }
-                    let v = particles.mass[j] / particles.rho[j];
-                    let f = -v * g;
-                    a[0] += f * r[0] * r[0];
-                    a[1] += f * r[0] * r[1];
-                    a[2] += f * r[1] * r[1];
-                },
-            );
-            let det = a[0] * a[2] - a[1] * a[1];
-            let half_trace = 0.5 * (a[0] + a[2]);
-            let disc = (half_trace * half_trace - det).max(0.0).sqrt();
-            let lambda_min = half_trace - disc;
-            if lambda_min.is_nan() || lambda_min <= RENORM_MIN_EIGENVALUE || !det.is_finite() {
-                return 1;
-            }
-            *b = [a[2] / det, -a[1] / det, a[0] / det];
-            0
+            cells.for_each_neighbour_gradient(i, |j, r, _r2, g| {
+                if walls == Walls::Excluded && particles.kind[j] == Kind::Wall {
+                    return;
+                }
+                add_renormalisation_moment(&mut a, particles.mass[j] / particles.rho[j], g, r);
+            });
+            invert_renormalisation_moment(a, b)
         })
         .sum()
 }
 
+/// Adds neighbour j's term, −V_j F r rᵀ, to the moment A whose inverse is
+/// B_i (positive definite for a radial kernel, F < 0).
+#[inline(always)]
+pub(crate) fn add_renormalisation_moment(a: &mut [f64; 3], volume: f64, g: f64, r: [f64; 2]) {
+    let f = -volume * g;
+    a[0] += f * r[0] * r[0];
+    a[1] += f * r[0] * r[1];
+    a[2] += f * r[1] * r[1];
+}
+
+/// B = A⁻¹ into `b`, or the identity where A is ill-conditioned (its least
+/// eigenvalue below [`RENORM_MIN_EIGENVALUE`]); returns 1 for a fallback.
+#[inline(always)]
+pub(crate) fn invert_renormalisation_moment(a: [f64; 3], b: &mut Renorm) -> usize {
+    let det = a[0] * a[2] - a[1] * a[1];
+    let half_trace = 0.5 * (a[0] + a[2]);
+    let disc = (half_trace * half_trace - det).max(0.0).sqrt();
+    let lambda_min = half_trace - disc;
+    if lambda_min.is_nan() || lambda_min <= RENORM_MIN_EIGENVALUE || !det.is_finite() {
+        *b = IDENTITY;
+        return 1;
+    }
+    *b = [a[2] / det, -a[1] / det, a[0] / det];
+    0
+}
+
 /// (∇·u)_i = Σ_j V_j (u_j − u_i)·(B_i ∇_iW_ij) at fluid particles (thesis eq.
 /// 3.0.22); boundary neighbours contribute their prescribed velocity `vel`.
-pub fn divergence<K: Kernel>(
-    k: &K,
+pub fn divergence(
     cells: &CellList,
     particles: &Particles,
     vel: &[[f64; 2]],
     renorm: &[Renorm],
     out: &mut [f64],
 ) {
-    divergence_over(k, cells, particles, vel, renorm, Walls::Included, out);
+    divergence_over(cells, particles, vel, renorm, Walls::Included, out);
 }
 
 /// [`divergence`] with or without the wall particles (`renorm` must have been
 /// built the same way).
-pub fn divergence_over<K: Kernel>(
-    k: &K,
+pub fn divergence_over(
     cells: &CellList,
     particles: &Particles,
     vel: &[[f64; 2]],
@@ -112,13 +115,12 @@ pub fn divergence_over<K: Kernel>(
     walls: Walls,
     out: &mut [f64],
 ) {
-    divergence_where(k, cells, particles, vel, renorm, walls, |_| true, out);
+    divergence_where(cells, particles, vel, renorm, walls, |_| true, out);
 }
 
 /// [`divergence_over`] at the fluid particles `at(i)` selects, 0 elsewhere.
 #[allow(clippy::too_many_arguments)]
-pub fn divergence_where<K: Kernel>(
-    k: &K,
+pub fn divergence_where(
     cells: &CellList,
     particles: &Particles,
     vel: &[[f64; 2]],
@@ -135,29 +137,24 @@ pub fn divergence_where<K: Kernel>(
         let ui = vel[i];
         // Σ_j V_j (u_j − u_i) ⊗ ∇W_ij, contracted with B_i at the end.
         let mut m = [0.0; 4];
-        cells.for_each_neighbour_weighted(
-            i,
-            |_, r2| k.grad_factor(r2.sqrt()),
-            |j, r, _r2, g| {
-                if walls == Walls::Excluded && particles.kind[j] == Kind::Wall {
-                    return;
-                }
-                let f = particles.mass[j] / particles.rho[j] * g;
-                let du = [vel[j][0] - ui[0], vel[j][1] - ui[1]];
-                m[0] += du[0] * f * r[0];
-                m[1] += du[0] * f * r[1];
-                m[2] += du[1] * f * r[0];
-                m[3] += du[1] * f * r[1];
-            },
-        );
+        cells.for_each_neighbour_gradient(i, |j, r, _r2, g| {
+            if walls == Walls::Excluded && particles.kind[j] == Kind::Wall {
+                return;
+            }
+            let f = particles.mass[j] / particles.rho[j] * g;
+            let du = [vel[j][0] - ui[0], vel[j][1] - ui[1]];
+            m[0] += du[0] * f * r[0];
+            m[1] += du[0] * f * r[1];
+            m[2] += du[1] * f * r[0];
+            m[3] += du[1] * f * r[1];
+        });
         let b = &renorm[i];
         *d = m[0] * b[0] + m[1] * b[1] + m[2] * b[1] + m[3] * b[2];
     });
 }
 
 /// Renormalised gradient ∇φ_i = Σ_j V_j (φ_j − φ_i) B_i ∇_iW_ij at fluid particles.
-pub fn gradient<K: Kernel>(
-    k: &K,
+pub fn gradient(
     cells: &CellList,
     particles: &Particles,
     field: &[f64],
@@ -170,23 +167,18 @@ pub fn gradient<K: Kernel>(
             return;
         }
         let mut s = [0.0; 2];
-        cells.for_each_neighbour_weighted(
-            i,
-            |_, r2| k.grad_factor(r2.sqrt()),
-            |j, r, _r2, g| {
-                let f = particles.mass[j] / particles.rho[j] * g;
-                let d = field[j] - field[i];
-                s[0] += d * f * r[0];
-                s[1] += d * f * r[1];
-            },
-        );
+        cells.for_each_neighbour_gradient(i, |j, r, _r2, g| {
+            let f = particles.mass[j] / particles.rho[j] * g;
+            let d = field[j] - field[i];
+            s[0] += d * f * r[0];
+            s[1] += d * f * r[1];
+        });
         *g = apply(&renorm[i], s);
     });
 }
 
 /// Renormalised velocity gradient at fluid particles, [∂u/∂x, ∂u/∂y, ∂v/∂x, ∂v/∂y].
-pub fn velocity_gradient<K: Kernel>(
-    k: &K,
+pub fn velocity_gradient(
     cells: &CellList,
     particles: &Particles,
     vel: &[[f64; 2]],
@@ -200,19 +192,15 @@ pub fn velocity_gradient<K: Kernel>(
         }
         let mut su = [0.0; 2];
         let mut sv = [0.0; 2];
-        cells.for_each_neighbour_weighted(
-            i,
-            |_, r2| k.grad_factor(r2.sqrt()),
-            |j, r, _r2, g| {
-                let f = particles.mass[j] / particles.rho[j] * g;
-                let du = vel[j][0] - vel[i][0];
-                let dv = vel[j][1] - vel[i][1];
-                su[0] += du * f * r[0];
-                su[1] += du * f * r[1];
-                sv[0] += dv * f * r[0];
-                sv[1] += dv * f * r[1];
-            },
-        );
+        cells.for_each_neighbour_gradient(i, |j, r, _r2, g| {
+            let f = particles.mass[j] / particles.rho[j] * g;
+            let du = vel[j][0] - vel[i][0];
+            let dv = vel[j][1] - vel[i][1];
+            su[0] += du * f * r[0];
+            su[1] += du * f * r[1];
+            sv[0] += dv * f * r[0];
+            sv[1] += dv * f * r[1];
+        });
         let gu = apply(&renorm[i], su);
         let gv = apply(&renorm[i], sv);
         *g = [gu[0], gu[1], gv[0], gv[1]];
@@ -225,13 +213,14 @@ pub fn vorticity(gradient: &[[f64; 4]]) -> Vec<f64> {
 }
 
 /// Vorticity at every particle from the renormalised velocity gradient (zero
-/// at boundary particles); `cells` sorted with `particles`, pairs built.
-pub fn particle_vorticity<K: Kernel>(k: &K, cells: &CellList, particles: &Particles) -> Vec<f64> {
+/// at boundary particles); `cells` sorted with `particles`, pairs built and
+/// weighed.
+pub fn particle_vorticity(cells: &CellList, particles: &Particles) -> Vec<f64> {
     let n = particles.len();
     let mut renorm = vec![IDENTITY; n];
     let mut grad = vec![[0.0; 4]; n];
-    renormalisation(k, cells, particles, &mut renorm);
-    velocity_gradient(k, cells, particles, &particles.vel, &renorm, &mut grad);
+    renormalisation(cells, particles, &mut renorm);
+    velocity_gradient(cells, particles, &particles.vel, &renorm, &mut grad);
     vorticity(&grad)
 }
 
@@ -255,21 +244,17 @@ pub fn viscous_acceleration<K: Kernel>(
         }
         let (ui, rhoi) = (vel[i], particles.rho[i]);
         let mut s = [0.0; 2];
-        cells.for_each_neighbour_weighted(
-            i,
-            |_, r2| k.grad_factor(r2.sqrt()),
-            |j, _r, r2, g| {
-                let uj = if particles.kind[j] == Kind::Fluid {
-                    vel[j]
-                } else {
-                    wall_vel[j]
-                };
-                let c = particles.mass[j] * 4.0 * nu * g * r2
-                    / ((rhoi + particles.rho[j]) * (r2 + eta2));
-                s[0] += c * (ui[0] - uj[0]);
-                s[1] += c * (ui[1] - uj[1]);
-            },
-        );
+        cells.for_each_neighbour_gradient(i, |j, _r, r2, g| {
+            let uj = if particles.kind[j] == Kind::Fluid {
+                vel[j]
+            } else {
+                wall_vel[j]
+            };
+            let c =
+                particles.mass[j] * 4.0 * nu * g * r2 / ((rhoi + particles.rho[j]) * (r2 + eta2));
+            s[0] += c * (ui[0] - uj[0]);
+            s[1] += c * (ui[1] - uj[1]);
+        });
         *a = s;
     });
 }

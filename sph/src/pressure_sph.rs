@@ -585,7 +585,7 @@ impl PoissonProjection for SphPressure {
         lap(&mut clock, &mut timing.solve);
         with_kernel!(input.kernel, |k| {
             self.pressure_field(&k, input, p);
-            operators::gradient(&k, input.cells, input.particles, p, input.renorm, grad_p);
+            operators::gradient(input.cells, input.particles, p, input.renorm, grad_p);
         });
         lap(&mut clock, &mut timing.g2p);
         let s = &mut self.stats;
@@ -874,12 +874,7 @@ mod tests {
 
     fn renormalisation(sim: &Simulation) -> Vec<Renorm> {
         let mut renorm = vec![operators::IDENTITY; sim.particles.len()];
-        with_kernel!(sim.kernel, |k| operators::renormalisation(
-            &k,
-            &sim.cells,
-            &sim.particles,
-            &mut renorm
-        ));
+        operators::renormalisation(&sim.cells, &sim.particles, &mut renorm);
         renorm
     }
 

@@ -20,16 +20,68 @@ pub struct Shifting {
     pub dt: f64,
 }
 
-/// δr_i = −A h |u_i| Δt ∇C_i with ∇C_i = Σ_j V_j (1 + 0.2 (W_ij/W(dx))⁴) ∇_iW_ij
-/// (Lind et al. 2012, eqs. 8–12), capped at 0.1 dx, into `shift`; the
-/// velocity is carried to the shifted position by u_i += δr·∇u_i, with the
-/// renormalised velocity gradient (into `grad_u`) at the positions the
-/// particles are binned at in `cells`. The caller adds `shift` to the positions.
+/// The renormalisation tensors B_i at rⁿ, as [`operators::renormalisation`]
+/// gives them, into `renorm`, and in the same pass over the pairs the
+/// concentration gradient ∇C_i = Σ_{j≠i} V_j (1 + 0.2 (W_ij/W(dx))⁴) ∇_iW_ij
+/// (Lind et al. 2012, eqs. 8–12) at the fluid particles into `grad_c` (0
+/// elsewhere): both depend on the positions alone, which the step does not
+/// move before [`shift_particles`]. Returns the renormalisation fallbacks.
+pub fn renormalisation_and_concentration<K: Kernel>(
+    k: &K,
+    cells: &CellList,
+    particles: &Particles,
+    dx: f64,
+    renorm: &mut [Renorm],
+    grad_c: &mut [[f64; 2]],
+) -> usize {
+    let w_dx = k.w(dx);
+    let p = particles;
+    renorm
+        .par_iter_mut()
+        .zip(grad_c.par_iter_mut())
+        .enumerate()
+        .map(|(i, (b, c))| {
+            *b = operators::IDENTITY;
+            *c = [0.0; 2];
+            if p.kind[i] != Kind::Fluid {
+                return 0;
+            }
+            let mut a = [0.0; 3];
+            let mut sum = [0.0; 2];
+            cells.for_each_neighbour_gradient_weighted(
+                i,
+                |_, r2| k.w(r2.sqrt()),
+                |j, r, _r2, g, w| {
+                    let volume = p.mass[j] / p.rho[j];
+                    operators::add_renormalisation_moment(&mut a, volume, g, r);
+                    if j == i {
+                        return;
+                    }
+                    let ratio = w / w_dx;
+                    let f = volume * (1.0 + 0.2 * ratio.powi(4)) * g;
+                    sum[0] += f * r[0];
+                    sum[1] += f * r[1];
+                },
+            );
+            *c = sum;
+            operators::invert_renormalisation_moment(a, b)
+        })
+        .sum()
+}
+
+/// δr_i = −A h |u_i| Δt ∇C_i with ∇C_i from
+/// [`renormalisation_and_concentration`], capped at 0.1 dx, into `shift`;
+/// the velocity is carried to the shifted position by u_i += δr·∇u_i, with
+/// the renormalised velocity gradient ([`operators::velocity_gradient`],
+/// into `grad_u`) at the positions the particles are binned at in `cells`.
+/// The caller adds `shift` to the positions.
+#[allow(clippy::too_many_arguments)]
 pub fn shift_particles<K: Kernel>(
     k: &K,
     cells: &CellList,
     particles: &mut Particles,
     renorm: &[Renorm],
+    grad_c: &[[f64; 2]],
     step: &Shifting,
     grad_u: &mut [[f64; 4]],
     shift: &mut [[f64; 2]],
@@ -40,61 +92,23 @@ pub fn shift_particles<K: Kernel>(
         dt,
     } = *step;
     let cap = 0.1 * dx;
-    let w_dx = k.w(dx);
     let h = k.h();
+    operators::velocity_gradient(cells, particles, &particles.vel, renorm, grad_u);
     let p = &*particles;
-    // One pass over the pairs for both sums: ∇u as in
-    // [`operators::velocity_gradient`], term for term, and ∇C.
-    shift
-        .par_iter_mut()
-        .zip(grad_u.par_iter_mut())
-        .enumerate()
-        .for_each(|(i, (d, g))| {
-            *d = [0.0; 2];
-            *g = [0.0; 4];
-            if p.kind[i] != Kind::Fluid {
-                return;
-            }
-            let mut su = [0.0; 2];
-            let mut sv = [0.0; 2];
-            let mut grad_c = [0.0; 2];
-            let vi = p.vel[i];
-            cells.for_each_neighbour_weighted(
-                i,
-                |_, r2| {
-                    let rr = r2.sqrt();
-                    [k.w(rr), k.grad_factor(rr)]
-                },
-                |j, r, _r2, wf| {
-                    let volume = p.mass[j] / p.rho[j];
-                    let f = volume * wf[1];
-                    let du = p.vel[j][0] - vi[0];
-                    let dv = p.vel[j][1] - vi[1];
-                    su[0] += du * f * r[0];
-                    su[1] += du * f * r[1];
-                    sv[0] += dv * f * r[0];
-                    sv[1] += dv * f * r[1];
-                    if j == i {
-                        return;
-                    }
-                    let ratio = wf[0] / w_dx;
-                    let f = volume * (1.0 + 0.2 * ratio.powi(4)) * wf[1];
-                    grad_c[0] += f * r[0];
-                    grad_c[1] += f * r[1];
-                },
-            );
-            let gu = operators::apply(&renorm[i], su);
-            let gv = operators::apply(&renorm[i], sv);
-            *g = [gu[0], gu[1], gv[0], gv[1]];
-            let speed = p.vel[i][0].hypot(p.vel[i][1]);
-            let scale = -coefficient * h * speed * dt;
-            let mut delta = [scale * grad_c[0], scale * grad_c[1]];
-            let len = delta[0].hypot(delta[1]);
-            if len > cap {
-                delta = [delta[0] * cap / len, delta[1] * cap / len];
-            }
-            *d = delta;
-        });
+    shift.par_iter_mut().enumerate().for_each(|(i, d)| {
+        *d = [0.0; 2];
+        if p.kind[i] != Kind::Fluid {
+            return;
+        }
+        let speed = p.vel[i][0].hypot(p.vel[i][1]);
+        let scale = -coefficient * h * speed * dt;
+        let mut delta = [scale * grad_c[i][0], scale * grad_c[i][1]];
+        let len = delta[0].hypot(delta[1]);
+        if len > cap {
+            delta = [delta[0] * cap / len, delta[1] * cap / len];
+        }
+        *d = delta;
+    });
     let p = particles;
     let kind = &p.kind;
     let (shift, grad_u) = (&*shift, &*grad_u);

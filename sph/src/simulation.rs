@@ -97,6 +97,8 @@ struct Scratch {
     div: Vec<f64>,
     grad_p: Vec<[f64; 2]>,
     grad_u: Vec<[f64; 4]>,
+    /// ∇C of the shifting at rⁿ.
+    grad_c: Vec<[f64; 2]>,
     shift: Vec<[f64; 2]>,
     pressure: Vec<f64>,
     renorm_source: Vec<Renorm>,
@@ -174,6 +176,7 @@ impl Simulation {
         let mut cells = CellList::with_skin(lo, hi, kernel.support(), skin, geometry.period);
         particles.permute(cells.sort_order(&particles.pos));
         cells.build_pairs(&particles.pos);
+        with_kernel!(kernel, |k| cells.weigh_pairs(&k));
         let nu = config.fluid.viscosity();
         let integrator = match config.solver.scheme {
             Scheme::Wcsph => {
@@ -392,6 +395,7 @@ impl Simulation {
                 .permute(self.cells.sort_order(&self.particles.pos));
         }
         self.cells.build_pairs(&self.particles.pos);
+        with_kernel!(self.kernel, |k| self.cells.weigh_pairs(&k));
     }
 
     fn wcsph_rates(&mut self, eos: &Tait, clock: &mut Instant) {
@@ -617,10 +621,25 @@ impl Simulation {
         let kernel = self.kernel;
         let adami = self.config.solver.wall_velocity == WallVelocity::Adami;
         let body_force = self.config.fluid.body_force;
+        let shifting = self.config.solver.shifting;
         with_kernel!(kernel, |k| {
-            self.renorm_fallbacks +=
-                operators::renormalisation(&k, &self.cells, &self.particles, &mut self.renorm)
-                    as u64;
+            // B_i at rⁿ, and with shifting ∇C_i in the same pass (both
+            // depend on rⁿ alone; the shift itself waits for u^{n+1}).
+            let fallbacks = if shifting {
+                let s = &mut self.scratch;
+                s.grad_c.resize(n, [0.0; 2]);
+                shifting::renormalisation_and_concentration(
+                    &k,
+                    &self.cells,
+                    &self.particles,
+                    self.config.resolution.dx,
+                    &mut self.renorm,
+                    &mut s.grad_c,
+                )
+            } else {
+                operators::renormalisation(&self.cells, &self.particles, &mut self.renorm)
+            };
+            self.renorm_fallbacks += fallbacks as u64;
             lap(&mut clock, &mut self.timing.renormalisation);
             operators::wall_extrapolation(
                 &k,
@@ -678,19 +697,17 @@ impl Simulation {
             // walls when the Poisson solver imposes the wall flux itself.
             match walls {
                 Walls::Included => {
-                    operators::divergence(&k, &self.cells, p, &s.u_star, &self.renorm, &mut s.div)
+                    operators::divergence(&self.cells, p, &s.u_star, &self.renorm, &mut s.div)
                 }
                 Walls::Excluded => {
                     s.renorm_source.resize(n, operators::IDENTITY);
                     self.renorm_fallbacks += operators::renormalisation_over(
-                        &k,
                         &self.cells,
                         p,
                         Walls::Excluded,
                         &mut s.renorm_source,
                     ) as u64;
                     operators::divergence_over(
-                        &k,
                         &self.cells,
                         p,
                         &s.u_star,
@@ -778,13 +795,14 @@ impl Simulation {
         self.compute_body_forces();
         lap(&mut clock, &mut self.timing.body_forces);
         // 7. Optional Fickian shifting (Lind et al. 2012), evaluated at rⁿ.
-        if self.config.solver.shifting {
+        if shifting {
             let s = &mut self.scratch;
             with_kernel!(self.kernel, |k| shifting::shift_particles(
                 &k,
                 &self.cells,
                 &mut self.particles,
                 &self.renorm,
+                &s.grad_c,
                 &shifting::Shifting {
                     dx: self.config.resolution.dx,
                     coefficient: self.config.solver.shifting_coefficient,
@@ -797,7 +815,6 @@ impl Simulation {
         }
         // r^{n+1} = rⁿ + Δt (uⁿ + u^{n+1})/2 (+ δr).
         {
-            let shifting = self.config.solver.shifting;
             let s = &self.scratch;
             let p = &mut self.particles;
             let kind = &p.kind;
@@ -857,16 +874,15 @@ impl Simulation {
         };
         let near = |i: usize| in_any_box(region, p.pos[i]);
         let mut clock = Instant::now();
-        with_kernel!(self.kernel, |k| operators::divergence_where(
-            &k,
+        operators::divergence_where(
             &self.cells,
             p,
             &s.pass_u,
             renorm,
             walls,
             near,
-            &mut s.pass_div
-        ));
+            &mut s.pass_div,
+        );
         let target = &s.density_source;
         s.pass_div.par_iter_mut().enumerate().for_each(|(i, d)| {
             if let Some(source) = target.get(i).filter(|_| near(i)) {
@@ -1036,17 +1052,14 @@ impl Simulation {
         let n = self.particles.len();
         let mut renorm = vec![operators::IDENTITY; n];
         let mut div = vec![0.0; n];
-        with_kernel!(self.kernel, |k| {
-            operators::renormalisation(&k, &self.cells, &self.particles, &mut renorm);
-            operators::divergence(
-                &k,
-                &self.cells,
-                &self.particles,
-                &self.particles.vel,
-                &renorm,
-                &mut div,
-            );
-        });
+        operators::renormalisation(&self.cells, &self.particles, &mut renorm);
+        operators::divergence(
+            &self.cells,
+            &self.particles,
+            &self.particles.vel,
+            &renorm,
+            &mut div,
+        );
         let kind = &self.particles.kind;
         let fluid: Vec<f64> = (0..n)
             .filter(|&i| kind[i] == Kind::Fluid)
@@ -1087,9 +1100,7 @@ impl Simulation {
     /// Vorticity at every particle (zero at boundary particles).
     pub fn vorticity(&mut self) -> Vec<f64> {
         self.sort();
-        with_kernel!(self.kernel, |k| {
-            operators::particle_vorticity(&k, &self.cells, &self.particles)
-        })
+        operators::particle_vorticity(&self.cells, &self.particles)
     }
 
     /// SHA-256 of the bits of every fluid particle's position and velocity, in id order.

@@ -54,9 +54,9 @@ fn renormalised_gradient_is_exact_for_linear_fields_on_disordered_particles() {
     let mut renorm = vec![IDENTITY; p.len()];
     let mut grad = vec![[0.0; 2]; p.len()];
     with_kernel!(sim.kernel, |k| {
-        let fallbacks = operators::renormalisation(&k, &sim.cells, p, &mut renorm);
+        let fallbacks = operators::renormalisation(&sim.cells, p, &mut renorm);
         assert_eq!(fallbacks, 0, "every fluid particle has a full support");
-        operators::gradient(&k, &sim.cells, p, &field, &renorm, &mut grad);
+        operators::gradient(&sim.cells, p, &field, &renorm, &mut grad);
     });
     let mut worst: f64 = 0.0;
     for i in (0..p.len()).filter(|&i| p.kind[i] == Kind::Fluid) {
@@ -80,8 +80,8 @@ fn renormalised_divergence_is_exact_for_linear_velocity_on_disordered_particles(
     let mut renorm = vec![IDENTITY; p.len()];
     let mut div = vec![0.0; p.len()];
     with_kernel!(sim.kernel, |k| {
-        operators::renormalisation(&k, &sim.cells, p, &mut renorm);
-        operators::divergence(&k, &sim.cells, p, &vel, &renorm, &mut div);
+        operators::renormalisation(&sim.cells, p, &mut renorm);
+        operators::divergence(&sim.cells, p, &vel, &renorm, &mut div);
     });
     let worst = (0..p.len())
         .filter(|&i| p.kind[i] == Kind::Fluid)
@@ -103,7 +103,7 @@ fn unrenormalised_gradient_is_not_exact_there() {
     let renorm = vec![IDENTITY; p.len()];
     let mut grad = vec![[0.0; 2]; p.len()];
     with_kernel!(sim.kernel, |k| operators::gradient(
-        &k, &sim.cells, p, &field, &renorm, &mut grad
+        &sim.cells, p, &field, &renorm, &mut grad
     ));
     let worst = (0..p.len())
         .filter(|&i| p.kind[i] == Kind::Fluid)
