@@ -90,21 +90,25 @@ fn viscous_pieces<K: Kernel>(k: &K, input: &ForceInput) -> Vec<Vec<ForcePiece>> 
         if p.kind[i] != Kind::Fluid || !in_any_box(&boxes, p.pos[i]) {
             continue;
         }
-        cells.for_each_neighbour_gradient(i, |j, _r, r2, g| {
-            if p.kind[j] != Kind::Body {
-                return;
-            }
-            let Some((b, _)) = bodies.owner(p.id[j]) else {
-                return;
-            };
-            let c = p.mass[j] * 4.0 * input.nu * g * r2 / ((p.rho[i] + p.rho[j]) * (r2 + eta2));
-            let uj = input.wall_velocity[j];
-            let on_fluid = [
-                p.mass[i] * c * (p.vel[i][0] - uj[0]),
-                p.mass[i] * c * (p.vel[i][1] - uj[1]),
-            ];
-            out[b].push((p.pos[j], [-on_fluid[0], -on_fluid[1]], p.vel[j]));
-        });
+        cells.for_each_neighbour_weighted(
+            i,
+            |_, r2| k.grad_factor(r2.sqrt()),
+            |j, _r, r2, g| {
+                if p.kind[j] != Kind::Body {
+                    return;
+                }
+                let Some((b, _)) = bodies.owner(p.id[j]) else {
+                    return;
+                };
+                let c = p.mass[j] * 4.0 * input.nu * g * r2 / ((p.rho[i] + p.rho[j]) * (r2 + eta2));
+                let uj = input.wall_velocity[j];
+                let on_fluid = [
+                    p.mass[i] * c * (p.vel[i][0] - uj[0]),
+                    p.mass[i] * c * (p.vel[i][1] - uj[1]),
+                ];
+                out[b].push((p.pos[j], [-on_fluid[0], -on_fluid[1]], p.vel[j]));
+            },
+        );
     }
     out
 }

@@ -176,7 +176,9 @@ impl Simulation {
         let mut cells = CellList::with_skin(lo, hi, kernel.support(), skin, geometry.period);
         particles.permute(cells.sort_order(&particles.pos));
         cells.build_pairs(&particles.pos);
-        with_kernel!(kernel, |k| cells.weigh_pairs(&k));
+        if config.solver.scheme != Scheme::Wcsph {
+            with_kernel!(kernel, |k| cells.weigh_pairs(&k));
+        }
         let nu = config.fluid.viscosity();
         let integrator = match config.solver.scheme {
             Scheme::Wcsph => {
@@ -395,6 +397,23 @@ impl Simulation {
                 .permute(self.cells.sort_order(&self.particles.pos));
         }
         self.cells.build_pairs(&self.particles.pos);
+        // The projection step reads F in four passes over the pairs; the
+        // weakly compressible step in one, which evaluates it itself.
+        if !matches!(self.integrator, Integrator::Wcsph(_)) {
+            self.weigh_pairs();
+        }
+    }
+
+    /// [`Self::sort`] with the pairs weighed whatever the scheme, for the
+    /// operators that read F (outputs between steps).
+    fn sort_weighed(&mut self) {
+        self.sort();
+        if matches!(self.integrator, Integrator::Wcsph(_)) {
+            self.weigh_pairs();
+        }
+    }
+
+    fn weigh_pairs(&mut self) {
         with_kernel!(self.kernel, |k| self.cells.weigh_pairs(&k));
     }
 
@@ -1048,7 +1067,7 @@ impl Simulation {
     /// Renormalised divergence of the current velocity at the fluid particles
     /// (RMS, max |·|), with the current cell list (rebuilt here).
     pub fn divergence_stats(&mut self) -> (f64, f64) {
-        self.sort();
+        self.sort_weighed();
         let n = self.particles.len();
         let mut renorm = vec![operators::IDENTITY; n];
         let mut div = vec![0.0; n];
@@ -1099,7 +1118,7 @@ impl Simulation {
 
     /// Vorticity at every particle (zero at boundary particles).
     pub fn vorticity(&mut self) -> Vec<f64> {
-        self.sort();
+        self.sort_weighed();
         operators::particle_vorticity(&self.cells, &self.particles)
     }
 

@@ -85,25 +85,29 @@ pub fn rates<K: Kernel>(
             let pi_term = p_over_rho2[i];
             let mut a = body_force;
             let mut d = 0.0;
-            cells.for_each_neighbour_gradient(i, |j, r, r2, f| {
-                if j == i {
-                    return;
-                }
-                let mj = mass[j];
-                let rhoj = rho[j];
-                let pressure = -mj * (pi_term + p_over_rho2[j]) * f;
-                let uj = wall_vel[j];
-                let visc = mj * 4.0 * nu * f * r2 / ((rhoi + rhoj) * (r2 + eta2));
-                a[0] += pressure * r[0] + visc * (ui[0] - uj[0]);
-                a[1] += pressure * r[1] + visc * (ui[1] - uj[1]);
-                // Continuity with the prescribed wall velocity (no penetration).
-                let uw = vel[j];
-                d += mj * f * ((ui[0] - uw[0]) * r[0] + (ui[1] - uw[1]) * r[1]);
-                if delta_h_c0 > 0.0 {
-                    // 2 (ρ_j − ρ_i) r_ji·∇_iW / r² V_j = −2 (ρ_j − ρ_i) F V_j.
-                    d -= delta_h_c0 * 2.0 * (rhoj - rhoi) * f * mj / rhoj;
-                }
-            });
+            cells.for_each_neighbour_weighted(
+                i,
+                |_, r2| k.grad_factor(r2.sqrt()),
+                |j, r, r2, f| {
+                    if j == i {
+                        return;
+                    }
+                    let mj = mass[j];
+                    let rhoj = rho[j];
+                    let pressure = -mj * (pi_term + p_over_rho2[j]) * f;
+                    let uj = wall_vel[j];
+                    let visc = mj * 4.0 * nu * f * r2 / ((rhoi + rhoj) * (r2 + eta2));
+                    a[0] += pressure * r[0] + visc * (ui[0] - uj[0]);
+                    a[1] += pressure * r[1] + visc * (ui[1] - uj[1]);
+                    // Continuity with the prescribed wall velocity (no penetration).
+                    let uw = vel[j];
+                    d += mj * f * ((ui[0] - uw[0]) * r[0] + (ui[1] - uw[1]) * r[1]);
+                    if delta_h_c0 > 0.0 {
+                        // 2 (ρ_j − ρ_i) r_ji·∇_iW / r² V_j = −2 (ρ_j − ρ_i) F V_j.
+                        d -= delta_h_c0 * 2.0 * (rhoj - rhoi) * f * mj / rhoj;
+                    }
+                },
+            );
             *acc = a;
             *drho = d;
         });
