@@ -298,6 +298,13 @@ pub struct PressureConfig {
     /// again; 0 = off (the thesis).
     #[serde(default)]
     pub density_relaxation: f64,
+    /// The same term as a relaxation time τ (in the scene's time unit)
+    /// instead: α = Δt/τ at each step, so that the density error relaxes at
+    /// the same physical rate whatever the time step (a fixed α is a rate of
+    /// α/Δt, which grows as Δt falls); 0 = use `density_relaxation`. At most
+    /// one of the two is set.
+    #[serde(default)]
+    pub density_relaxation_time: f64,
     /// Evaluations of the pass near the bodies each step (projection
     /// schemes): the divergence the step's correction left within a few
     /// spacings of a body, projected out again. In the fictitious domain the
@@ -329,6 +336,18 @@ pub struct PressureConfig {
     pub cg_max_iterations: usize,
 }
 
+impl PressureConfig {
+    /// The rate α/Δt of the density-invariant term at a step of `dt`: from
+    /// `density_relaxation` (α) or `density_relaxation_time` (1/τ); 0 = off.
+    pub fn density_relaxation_rate(&self, dt: f64) -> f64 {
+        if self.density_relaxation_time > 0.0 {
+            1.0 / self.density_relaxation_time
+        } else {
+            self.density_relaxation / dt
+        }
+    }
+}
+
 impl Default for PressureConfig {
     fn default() -> Self {
         Self {
@@ -337,6 +356,7 @@ impl Default for PressureConfig {
             mls_min_reciprocal_condition: default_mls_rcond(),
             wall_flux: false,
             density_relaxation: 0.0,
+            density_relaxation_time: 0.0,
             body_passes: 0,
             body_pass_solver: default_pass_solver(),
             gradient: default_gradient_route(),
@@ -645,6 +665,22 @@ impl SceneConfig {
                 format!("must lie in [0, 1], got {alpha}"),
             );
         }
+        let tau = self.pressure.density_relaxation_time;
+        if !(tau >= 0.0 && tau.is_finite()) {
+            return bad(
+                "pressure.density_relaxation_time",
+                format!("must be a finite time ≥ 0, got {tau}"),
+            );
+        }
+        if tau > 0.0 && alpha > 0.0 {
+            return bad(
+                "pressure.density_relaxation_time",
+                format!(
+                    "set together with pressure.density_relaxation = {alpha}: the term is \
+                     a fraction α or a time τ, not both (set the other to 0)"
+                ),
+            );
+        }
         if self.pressure.body_passes > 8 {
             return bad(
                 "pressure.body_passes",
@@ -838,6 +874,40 @@ end = 1.0
             SceneConfig::from_toml(MINIMAL, "t", &[]).unwrap()
         );
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn density_relaxation_is_a_fraction_or_a_time_not_both() {
+        let with = |sets: &[&str]| {
+            let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+            SceneConfig::from_toml(MINIMAL, "t.toml", &sets)
+        };
+        let alpha = with(&["pressure.density_relaxation=0.3"]).unwrap();
+        assert_eq!(alpha.pressure.density_relaxation_rate(0.01), 0.3 / 0.01);
+        assert_eq!(alpha.pressure.density_relaxation_rate(0.005), 0.3 / 0.005);
+        let tau = with(&["pressure.density_relaxation_time=0.03"]).unwrap();
+        for dt in [0.01, 0.005, 0.0025] {
+            assert_eq!(tau.pressure.density_relaxation_rate(dt), 1.0 / 0.03);
+        }
+        let off = with(&[]).unwrap();
+        assert_eq!(off.pressure.density_relaxation_rate(0.01), 0.0);
+        let e = with(&[
+            "pressure.density_relaxation=0.3",
+            "pressure.density_relaxation_time=0.03",
+        ])
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("pressure.density_relaxation_time") && e.contains("not both"),
+            "{e}"
+        );
+        let e = with(&["pressure.density_relaxation_time=-1"])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("pressure.density_relaxation_time") && e.contains("≥ 0"),
+            "{e}"
+        );
     }
 
     #[test]

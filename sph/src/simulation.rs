@@ -736,9 +736,10 @@ impl Simulation {
                     );
                 }
             }
-            // 2b. Density-invariant term (Asai et al. 2012): ∇·u* + α (ρ0 − ρ)/(ρ0 Δt).
-            let alpha = self.config.pressure.density_relaxation;
-            if alpha > 0.0 {
+            // 2b. Density-invariant term (Asai et al. 2012): ∇·u* + α (ρ0 − ρ)/(ρ0 Δt),
+            // α/Δt = 1/τ when the scene gives a relaxation time τ.
+            let rate = self.config.pressure.density_relaxation_rate(dt);
+            if rate > 0.0 {
                 s.density.resize(n, 0.0);
                 operators::summation_density(&k, &self.cells, p, &mut s.density);
                 let rho0 =
@@ -749,7 +750,7 @@ impl Simulation {
                     p,
                     &s.density,
                     rho0,
-                    alpha / dt,
+                    rate,
                     &mut s.density_source,
                 );
                 for (d, source) in s.div.iter_mut().zip(&s.density_source) {
