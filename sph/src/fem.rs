@@ -390,12 +390,7 @@ impl Q8Grid {
     #[inline]
     pub fn interpolate(&self, field: &[f64], p: [f64; 2]) -> f64 {
         let (e, xi, eta) = self.locate(p);
-        let shape = q8_shape_functions(xi, eta);
-        self.element_nodes(e)
-            .iter()
-            .zip(shape)
-            .map(|(&n, weight)| weight * field[n])
-            .sum()
+        value_in(field, &self.element_nodes(e), xi, eta)
     }
 
     /// Gradient at `p` of the nodal field `field` from the element's
@@ -408,9 +403,33 @@ impl Q8Grid {
     #[inline]
     pub fn gradient(&self, field: &[f64], p: [f64; 2]) -> [f64; 2] {
         let (e, xi, eta) = self.locate(p);
+        self.gradient_in(field, &self.element_nodes(e), xi, eta)
+    }
+
+    /// [`Self::interpolate`] and [`Self::gradient`] at `p` together, the
+    /// element found once (the same values).
+    #[inline]
+    pub fn value_and_gradient(&self, field: &[f64], p: [f64; 2]) -> (f64, [f64; 2]) {
+        let (e, xi, eta) = self.locate(p);
+        let nodes = self.element_nodes(e);
+        (
+            value_in(field, &nodes, xi, eta),
+            self.gradient_in(field, &nodes, xi, eta),
+        )
+    }
+
+    /// ∇ of `field` at (ξ, η) in the element of `nodes`.
+    #[inline(always)]
+    fn gradient_in(
+        &self,
+        field: &[f64],
+        nodes: &[usize; NODES_PER_ELEMENT],
+        xi: f64,
+        eta: f64,
+    ) -> [f64; 2] {
         let derivatives = q8_shape_derivatives(xi, eta);
         let mut reference = [0.0; 2];
-        for (&n, [dxi, deta]) in self.element_nodes(e).iter().zip(derivatives) {
+        for (&n, [dxi, deta]) in nodes.iter().zip(derivatives) {
             reference[0] += dxi * field[n];
             reference[1] += deta * field[n];
         }
@@ -419,6 +438,17 @@ impl Q8Grid {
             2.0 * reference[1] / self.element_size[1],
         ]
     }
+}
+
+/// `field` at (ξ, η) in the element of `nodes`.
+#[inline(always)]
+fn value_in(field: &[f64], nodes: &[usize; NODES_PER_ELEMENT], xi: f64, eta: f64) -> f64 {
+    let shape = q8_shape_functions(xi, eta);
+    nodes
+        .iter()
+        .zip(shape)
+        .map(|(&n, weight)| weight * field[n])
+        .sum()
 }
 
 /// Wall-clock time of each setup stage of a [`PoissonSolver`].

@@ -301,11 +301,12 @@ impl FemPressure {
             .enumerate()
             .for_each(|(i, (g, pi))| {
                 let x = particles.pos[i];
-                *pi = grid.interpolate(node_p, x);
-                *g = match (particles.kind[i], internal) {
-                    (Kind::Fluid, None) => grid.gradient(node_p, x),
-                    (Kind::Fluid, Some(route)) => route.gradient_at(x),
-                    _ => [0.0; 2],
+                (*pi, *g) = match (particles.kind[i], internal) {
+                    (Kind::Fluid, None) => grid.value_and_gradient(node_p, x),
+                    (Kind::Fluid, Some(route)) => {
+                        (grid.interpolate(node_p, x), route.gradient_at(x))
+                    }
+                    _ => (grid.interpolate(node_p, x), [0.0; 2]),
                 };
             });
         lap(&mut clock, &mut timing.g2p);
