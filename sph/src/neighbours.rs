@@ -299,6 +299,21 @@ impl CellList {
     /// the skin since ([`CellList::binning_holds`]). Keeps its buffers from
     /// step to step.
     pub fn build_pairs(&mut self, pos: &[[f64; 2]]) {
+        self.list_pairs(pos, None::<&fn(usize, f64) -> f64>);
+    }
+
+    /// [`CellList::build_pairs`] and [`CellList::weigh_pairs`] in one pass:
+    /// each particle's F are evaluated as its pairs are listed, while they
+    /// are in cache.
+    pub fn build_weighed_pairs<K: Kernel>(&mut self, pos: &[[f64; 2]], kernel: &K) {
+        let grad = |_: usize, r2: f64| kernel.grad_factor(r2.sqrt());
+        self.list_pairs(pos, Some(&grad));
+        self.weighed = true;
+    }
+
+    /// The pairs of [`CellList::build_pairs`], each particle's weighed by
+    /// `grad(j, |r_ij|²)` as it is listed when given.
+    fn list_pairs<G: Fn(usize, f64) -> f64 + Sync>(&mut self, pos: &[[f64; 2]], grad: Option<&G>) {
         debug_assert_eq!(pos.len(), self.binned.len(), "positions of another binning");
         self.listed = pos.len();
         self.weighed = false;
@@ -306,14 +321,14 @@ impl CellList {
             // Without a skin the candidates are the pairs.
             debug_assert_eq!(pos, &self.binned[..], "the binning no longer holds");
             let mut pairs = std::mem::take(&mut self.pairs);
-            self.list_within::<true>(self.support2, &mut pairs);
+            self.list_within::<true, G>(self.support2, &mut pairs, grad);
             self.pairs = pairs;
             return;
         }
         if !self.candidates_current {
             let mut candidates = std::mem::take(&mut self.candidates);
             let reach = self.support2.sqrt() + self.skin;
-            self.list_within::<false>(reach * reach, &mut candidates);
+            self.list_within::<false, G>(reach * reach, &mut candidates, None);
             self.candidates = candidates;
             self.candidates_current = true;
         }
@@ -360,6 +375,7 @@ impl CellList {
                             }
                         }
                     }
+                    weigh_listed(grad, chunk);
                     chunk.offsets.push(chunk.j.len() as u32);
                 }
             });
@@ -369,7 +385,13 @@ impl CellList {
     /// Lists into `chunks`, for every particle of the binning, the particles
     /// closer than √`reach2` (itself included) in cell order: as pairs
     /// (index and r_ij) when `PAIRS`, else as candidates (index and image code).
-    fn list_within<const PAIRS: bool>(&self, reach2: f64, chunks: &mut Vec<PairChunk>) {
+    /// With `grad` (pairs only), each particle's pairs are weighed as listed.
+    fn list_within<const PAIRS: bool, G: Fn(usize, f64) -> f64 + Sync>(
+        &self,
+        reach2: f64,
+        chunks: &mut Vec<PairChunk>,
+        grad: Option<&G>,
+    ) {
         let pos = &self.binned;
         let n = pos.len();
         assert!(n <= INDEX_MASK as usize, "more than 2^28 particles");
@@ -426,6 +448,9 @@ impl CellList {
                             }
                         }
                     }
+                }
+                if PAIRS {
+                    weigh_listed(grad, chunk);
                 }
                 chunk.offsets.push(chunk.j.len() as u32);
             }
@@ -749,6 +774,17 @@ fn refill(chunk: &mut PairChunk) {
     chunk.offsets.push(0);
 }
 
+/// F of the pairs listed in `chunk` since its last offset, by `grad`
+/// (nothing without it).
+#[inline(always)]
+fn weigh_listed<G: Fn(usize, f64) -> f64>(grad: Option<&G>, chunk: &mut PairChunk) {
+    if let Some(grad) = grad {
+        let (a, b) = (chunk.f.len(), chunk.j.len());
+        chunk.f.resize(b, 0.0);
+        weigh(grad, &chunk.j[a..b], &chunk.r[a..b], &mut chunk.f[a..b]);
+    }
+}
+
 /// Largest |b − a| over the particles.
 fn largest_displacement(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
     a.par_iter()
@@ -822,6 +858,52 @@ mod tests {
             }
         }
         out
+    }
+
+    #[test]
+    fn weighed_pairs_carry_the_kernels_gradient_factor_of_their_separation() {
+        use crate::kernel::{CubicSpline, Kernel};
+        for period in [[None, None], [Some(1.0), Some(0.8)]] {
+            let mut rng = Rng::new(11);
+            let pos: Vec<[f64; 2]> = (0..1200)
+                .map(|_| [rng.uniform() * 1.0, rng.uniform() * 0.8])
+                .collect();
+            let k = CubicSpline::new(0.05);
+            let mut cells = CellList::new([0.0, 0.0], [1.0, 0.8], k.support(), period);
+            let order = cells.sort_order(&pos).to_vec();
+            let sorted: Vec<[f64; 2]> = order.iter().map(|&o| pos[o as usize]).collect();
+            cells.build_weighed_pairs(&sorted, &k);
+            let listed: Vec<Vec<(usize, f64)>> = (0..sorted.len())
+                .map(|i| {
+                    let mut pairs = Vec::new();
+                    cells.for_each_neighbour_gradient(i, |j, _r, r2, g| {
+                        assert_eq!(g.to_bits(), k.grad_factor(r2.sqrt()).to_bits(), "{i}, {j}");
+                        pairs.push((j, g));
+                    });
+                    pairs
+                })
+                .collect();
+            // The same pairs and factors as listing first and weighing after.
+            cells.build_pairs(&sorted);
+            cells.weigh_pairs(&k);
+            for (i, pairs) in listed.iter().enumerate() {
+                let mut again = Vec::new();
+                cells.for_each_neighbour_gradient(i, |j, _, _, g| again.push((j, g)));
+                assert_eq!(&again, pairs, "particle {i}");
+            }
+            check_against_brute_force(&cells, &sorted, k.support(), period);
+        }
+    }
+
+    #[test]
+    #[should_panic(expected = "before weigh_pairs")]
+    fn unweighed_pairs_refuse_to_give_a_gradient_factor() {
+        let pos = vec![[0.1, 0.1], [0.15, 0.1]];
+        let mut cells = CellList::new([0.0, 0.0], [1.0, 1.0], 0.2, [None, None]);
+        let order = cells.sort_order(&pos).to_vec();
+        let sorted: Vec<[f64; 2]> = order.iter().map(|&o| pos[o as usize]).collect();
+        cells.build_pairs(&sorted);
+        cells.for_each_neighbour_gradient(0, |_, _, _, _| {});
     }
 
     fn check(period: [Option<f64>; 2]) {

@@ -175,9 +175,10 @@ impl Simulation {
         };
         let mut cells = CellList::with_skin(lo, hi, kernel.support(), skin, geometry.period);
         particles.permute(cells.sort_order(&particles.pos));
-        cells.build_pairs(&particles.pos);
-        if config.solver.scheme != Scheme::Wcsph {
-            with_kernel!(kernel, |k| cells.weigh_pairs(&k));
+        if config.solver.scheme == Scheme::Wcsph {
+            cells.build_pairs(&particles.pos);
+        } else {
+            with_kernel!(kernel, |k| cells.build_weighed_pairs(&particles.pos, &k));
         }
         let nu = config.fluid.viscosity();
         let integrator = match config.solver.scheme {
@@ -396,11 +397,13 @@ impl Simulation {
             self.particles
                 .permute(self.cells.sort_order(&self.particles.pos));
         }
-        self.cells.build_pairs(&self.particles.pos);
         // The projection step reads F in four passes over the pairs; the
         // weakly compressible step in one, which evaluates it itself.
-        if !matches!(self.integrator, Integrator::Wcsph(_)) {
-            self.weigh_pairs();
+        if matches!(self.integrator, Integrator::Wcsph(_)) {
+            self.cells.build_pairs(&self.particles.pos);
+        } else {
+            let pos = &self.particles.pos;
+            with_kernel!(self.kernel, |k| self.cells.build_weighed_pairs(pos, &k));
         }
     }
 
