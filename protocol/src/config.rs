@@ -302,7 +302,9 @@ pub struct PressureConfig {
     /// instead: α = Δt/τ at each step, so that the density error relaxes at
     /// the same physical rate whatever the time step (a fixed α is a rate of
     /// α/Δt, which grows as Δt falls); 0 = use `density_relaxation`. At most
-    /// one of the two is set.
+    /// one of the two is set. Unlike `density_relaxation`, Δt/τ may exceed 1
+    /// (a τ shorter than the step asks for more than the whole density error
+    /// in one step).
     #[serde(default)]
     pub density_relaxation_time: f64,
     /// Evaluations of the pass near the bodies each step (projection
@@ -666,10 +668,10 @@ impl SceneConfig {
             );
         }
         let tau = self.pressure.density_relaxation_time;
-        if !(tau >= 0.0 && tau.is_finite()) {
+        if !(tau >= 0.0 && tau.is_finite() && (tau == 0.0 || (1.0 / tau).is_finite())) {
             return bad(
                 "pressure.density_relaxation_time",
-                format!("must be a finite time ≥ 0, got {tau}"),
+                format!("must be a finite time ≥ 0 with a finite 1/τ, got {tau}"),
             );
         }
         if tau > 0.0 && alpha > 0.0 {
@@ -901,13 +903,15 @@ end = 1.0
             e.contains("pressure.density_relaxation_time") && e.contains("not both"),
             "{e}"
         );
-        let e = with(&["pressure.density_relaxation_time=-1"])
-            .unwrap_err()
-            .to_string();
-        assert!(
-            e.contains("pressure.density_relaxation_time") && e.contains("≥ 0"),
-            "{e}"
-        );
+        for bad in ["-1", "nan", "inf", "1e-320"] {
+            let e = with(&[&format!("pressure.density_relaxation_time={bad}")])
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains("pressure.density_relaxation_time") && e.contains("≥ 0"),
+                "{bad}: {e}"
+            );
+        }
     }
 
     #[test]

@@ -864,6 +864,66 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn targets_at_one_height_sharing_their_cell_rows_sum_the_same_bits() {
+        // Rows of cells found once for four targets at one height (a row of
+        // FEM nodes) against each target's own search: the same sources in
+        // the same order, so the same sums to the last bit; bounded and
+        // periodic, in the middle and at an edge.
+        for period in [[None, None], [Some(1.0), Some(1.0)]] {
+            let mut rng = TestRng::new(5);
+            let mut pos: Vec<[f64; 2]> =
+                (0..4000).map(|_| [rng.uniform(), rng.uniform()]).collect();
+            let mut cells = CellList::new([0.0, 0.0], [1.0, 1.0], 0.04, period);
+            let order = cells.sort_order(&pos).to_vec();
+            pos = order.iter().map(|&o| pos[o as usize]).collect();
+            let value: Vec<f64> = pos.iter().map(|p| (5.0 * p[0]).cos() + p[1]).collect();
+            // A radius of exactly three cells (the cells are 0.02 wide).
+            let radius = 0.06;
+            for y in [0.5, 0.001, 0.999] {
+                let targets: Vec<[f64; 2]> = (0..FIT_BATCH)
+                    .map(|k| [0.01 + 0.02 * k as f64, y])
+                    .collect();
+                let mut bands = Vec::new();
+                cells.for_each_band(y, radius, |band| bands.push(band));
+                for &x in &targets {
+                    let shared =
+                        moments_over_particles(&cells, &pos, &value, radius, x, Some(&bands));
+                    let own = moments_over_particles(&cells, &pos, &value, radius, x, None);
+                    // Nothing within the radius is missed: a brute-force
+                    // count over every particle and periodic image.
+                    let images: Vec<f64> = match period[0] {
+                        Some(l) => vec![-l, 0.0, l],
+                        None => vec![0.0],
+                    };
+                    let within = pos
+                        .iter()
+                        .filter(|p| {
+                            images.iter().any(|&sx| {
+                                images.iter().any(|&sy| {
+                                    let d = [p[0] + sx - x[0], p[1] + sy - x[1]];
+                                    let q = (d[0] * d[0] + d[1] * d[1]).sqrt() / radius;
+                                    quartic_spline_weight(q) > 0.0
+                                })
+                            })
+                        })
+                        .count();
+                    assert_eq!(own.weighted_sources, within, "at {x:?}, {period:?}");
+                    assert!(own.weighted_sources > 10, "at {x:?}");
+                    assert_eq!(shared.weighted_sources, own.weighted_sources, "at {x:?}");
+                    let bits = |m: &MomentSums| {
+                        m.moments
+                            .iter()
+                            .chain(&m.weighted_values)
+                            .map(|v| v.to_bits())
+                            .collect::<Vec<_>>()
+                    };
+                    assert_eq!(bits(&shared), bits(&own), "at {x:?}, {period:?}");
+                }
+            }
+        }
+    }
+
+    #[test]
     fn quartic_spline_weight_is_one_at_centre_and_vanishes_smoothly_at_support() {
         assert_eq!(quartic_spline_weight(0.0), 1.0);
         assert_eq!(quartic_spline_weight(1.0), 0.0);

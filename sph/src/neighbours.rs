@@ -24,8 +24,6 @@ use rayon::prelude::*;
 pub struct CellList {
     origin: [f64; 2],
     cell: [f64; 2],
-    /// 1 / cell, for the searches.
-    inv_cell: [f64; 2],
     n: [usize; 2],
     /// Period of each axis (None = not periodic).
     period: [Option<f64>; 2],
@@ -150,7 +148,6 @@ impl CellList {
         Self {
             origin: lo,
             cell,
-            inv_cell: [1.0 / cell[0], 1.0 / cell[1]],
             n,
             period,
             start: vec![0; n[0] * n[1] + 1],
@@ -626,8 +623,8 @@ impl CellList {
     pub fn for_each_band<F: FnMut(Band)>(&self, y: f64, radius: f64, mut f: F) {
         let radius = radius + self.drift;
         let reach = [
-            (radius * self.inv_cell[0]).ceil() as isize,
-            (radius * self.inv_cell[1]).ceil() as isize,
+            (radius / self.cell[0]).ceil() as isize,
+            (radius / self.cell[1]).ceil() as isize,
         ];
         for a in 0..2 {
             assert!(
@@ -643,8 +640,8 @@ impl CellList {
         let slack = self.slack();
         let (row_first, row_last) = match self.period[1] {
             None => (
-                self.index(1, y - radius - slack).clamp(0, ny - 1),
-                self.index(1, y + radius + slack).clamp(0, ny - 1),
+                self.index(1, y - radius).clamp(0, ny - 1),
+                self.index(1, y + radius).clamp(0, ny - 1),
             ),
             Some(_) => {
                 let c = self.index(1, y).clamp(0, ny - 1);
@@ -725,12 +722,12 @@ impl CellList {
     }
 
     /// Cell index of a coordinate along axis `a`, before clamping: cell_of
-    /// is this clamped to the grid (up to the rounding of a product against
-    /// a quotient, which the searches' slack covers), and both are monotone
-    /// in the coordinate.
+    /// is this clamped to the grid, and both are monotone in the coordinate
+    /// (the same quotient: a periodic search's window is this index ± the
+    /// reach, without slack).
     #[inline(always)]
     fn index(&self, a: usize, u: f64) -> isize {
-        ((u - self.origin[a]) * self.inv_cell[a]).floor() as isize
+        ((u - self.origin[a]) / self.cell[a]).floor() as isize
     }
 
     /// A hair of slack on the trimming of the searches, against the rounding
@@ -759,6 +756,7 @@ pub struct Band {
 fn refill(chunk: &mut PairChunk) {
     let want = chunk.j.len() + chunk.j.len() / 8;
     let want_r = chunk.r.len() + chunk.r.len() / 8;
+    let want_f = chunk.f.len() + chunk.f.len() / 8;
     chunk.offsets.clear();
     chunk.j.clear();
     chunk.r.clear();
@@ -769,8 +767,12 @@ fn refill(chunk: &mut PairChunk) {
     if chunk.r.capacity() > want_r + want_r / 4 {
         chunk.r.shrink_to(want_r);
     }
+    if chunk.f.capacity() > want_f + want_f / 4 {
+        chunk.f.shrink_to(want_f);
+    }
     chunk.j.reserve_exact(want);
     chunk.r.reserve_exact(want_r);
+    chunk.f.reserve_exact(want_f);
     chunk.offsets.push(0);
 }
 

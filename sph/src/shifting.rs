@@ -1,7 +1,11 @@
 //! Fickian particle shifting (Lind et al. 2012; DESIGN §2 step 7): each fluid
 //! particle is displaced down the gradient of the kernel concentration, and
 //! its velocity carried to the new position. The thesis has none; the
-//! projection step applies it when `solver.shifting` is on.
+//! projection step applies it when `solver.shifting` is on. The
+//! concentration gradient depends on rⁿ alone and is summed at the start of
+//! the step, in the renormalisation's pass over the pairs
+//! ([`renormalisation_and_concentration`]); the shift itself
+//! ([`shift_particles`]) waits for u^{n+1}.
 
 use crate::kernel::Kernel;
 use crate::neighbours::CellList;

@@ -4,7 +4,6 @@ use protocol::config::SceneConfig;
 use sph::operators::{self, IDENTITY};
 use sph::particles::Kind;
 use sph::simulation::Simulation;
-use sph::with_kernel;
 
 const BOX: &str = r#"
 scene = "box"
@@ -53,11 +52,9 @@ fn renormalised_gradient_is_exact_for_linear_fields_on_disordered_particles() {
         .collect();
     let mut renorm = vec![IDENTITY; p.len()];
     let mut grad = vec![[0.0; 2]; p.len()];
-    with_kernel!(sim.kernel, |k| {
-        let fallbacks = operators::renormalisation(&sim.cells, p, &mut renorm);
-        assert_eq!(fallbacks, 0, "every fluid particle has a full support");
-        operators::gradient(&sim.cells, p, &field, &renorm, &mut grad);
-    });
+    let fallbacks = operators::renormalisation(&sim.cells, p, &mut renorm);
+    assert_eq!(fallbacks, 0, "every fluid particle has a full support");
+    operators::gradient(&sim.cells, p, &field, &renorm, &mut grad);
     let mut worst: f64 = 0.0;
     for i in (0..p.len()).filter(|&i| p.kind[i] == Kind::Fluid) {
         worst = worst
@@ -79,10 +76,8 @@ fn renormalised_divergence_is_exact_for_linear_velocity_on_disordered_particles(
         .collect();
     let mut renorm = vec![IDENTITY; p.len()];
     let mut div = vec![0.0; p.len()];
-    with_kernel!(sim.kernel, |k| {
-        operators::renormalisation(&sim.cells, p, &mut renorm);
-        operators::divergence(&sim.cells, p, &vel, &renorm, &mut div);
-    });
+    operators::renormalisation(&sim.cells, p, &mut renorm);
+    operators::divergence(&sim.cells, p, &vel, &renorm, &mut div);
     let worst = (0..p.len())
         .filter(|&i| p.kind[i] == Kind::Fluid)
         .map(|i| (div[i] + 1.2).abs())
@@ -102,9 +97,7 @@ fn unrenormalised_gradient_is_not_exact_there() {
         .collect();
     let renorm = vec![IDENTITY; p.len()];
     let mut grad = vec![[0.0; 2]; p.len()];
-    with_kernel!(sim.kernel, |k| operators::gradient(
-        &sim.cells, p, &field, &renorm, &mut grad
-    ));
+    operators::gradient(&sim.cells, p, &field, &renorm, &mut grad);
     let worst = (0..p.len())
         .filter(|&i| p.kind[i] == Kind::Fluid)
         .map(|i| (grad[i][0] + 2.0).abs())
