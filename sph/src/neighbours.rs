@@ -481,10 +481,7 @@ impl CellList {
         mut f: F,
     ) {
         assert!(self.weighed, "pairs read with F before weigh_pairs");
-        debug_assert!(i < self.listed, "particle {i} is not in the pair list");
-        let chunk = &self.pairs[i / PAIR_CHUNK];
-        let k = i % PAIR_CHUNK;
-        let (a, b) = (chunk.offsets[k] as usize, chunk.offsets[k + 1] as usize);
+        let (chunk, a, b) = self.pairs_of(i);
         for ((&j, &r), &g) in chunk.j[a..b].iter().zip(&chunk.r[a..b]).zip(&chunk.f[a..b]) {
             f(j as usize, r, r[0] * r[0] + r[1] * r[1], g);
         }
@@ -501,10 +498,7 @@ impl CellList {
     /// [`CellList::build_pairs`].
     #[inline(always)]
     pub fn for_each_neighbour<F: FnMut(usize, [f64; 2], f64)>(&self, i: usize, mut f: F) {
-        debug_assert!(i < self.listed, "particle {i} is not in the pair list");
-        let chunk = &self.pairs[i / PAIR_CHUNK];
-        let k = i % PAIR_CHUNK;
-        let (a, b) = (chunk.offsets[k] as usize, chunk.offsets[k + 1] as usize);
+        let (chunk, a, b) = self.pairs_of(i);
         for (&j, &r) in chunk.j[a..b].iter().zip(&chunk.r[a..b]) {
             f(j as usize, r, r[0] * r[0] + r[1] * r[1]);
         }
@@ -521,7 +515,7 @@ impl CellList {
         W: Fn(usize, f64) -> T,
         F: FnMut(usize, [f64; 2], f64, T),
     {
-        self.visit_weighted(i, false, weight, |j, r, r2, _, w| f(j, r, r2, w));
+        self.visit_weighted::<false, _, _, _>(i, weight, |j, r, r2, _, w| f(j, r, r2, w));
     }
 
     /// [`CellList::for_each_neighbour_weighted`] with the pair's gradient
@@ -537,22 +531,19 @@ impl CellList {
         F: FnMut(usize, [f64; 2], f64, f64, T),
     {
         assert!(self.weighed, "pairs read with F before weigh_pairs");
-        self.visit_weighted(i, true, weight, f);
+        self.visit_weighted::<true, _, _, _>(i, weight, f);
     }
 
     /// The pairs of particle i in blocks: `weight` over a block, then `f(j,
-    /// r, r², F, weight)` in cell order (F = 0 unless `gradient`).
+    /// r, r², F, weight)` in cell order (F = 0 unless `GRADIENT`).
     #[inline(always)]
-    fn visit_weighted<T, W, F>(&self, i: usize, gradient: bool, weight: W, mut f: F)
+    fn visit_weighted<const GRADIENT: bool, T, W, F>(&self, i: usize, weight: W, mut f: F)
     where
         T: Copy + Default,
         W: Fn(usize, f64) -> T,
         F: FnMut(usize, [f64; 2], f64, f64, T),
     {
-        debug_assert!(i < self.listed, "particle {i} is not in the pair list");
-        let chunk = &self.pairs[i / PAIR_CHUNK];
-        let k = i % PAIR_CHUNK;
-        let (a, b) = (chunk.offsets[k] as usize, chunk.offsets[k + 1] as usize);
+        let (chunk, a, b) = self.pairs_of(i);
         let mut weights = [T::default(); WEIGHT_BLOCK];
         for (block, (js, rs)) in chunk.j[a..b]
             .chunks(WEIGHT_BLOCK)
@@ -561,16 +552,24 @@ impl CellList {
         {
             weigh(&weight, js, rs, &mut weights);
             let first = a + block * WEIGHT_BLOCK;
-            let gradients = if gradient {
-                &chunk.f[first..first + js.len()]
-            } else {
-                &[]
-            };
             for (n, ((&j, &r), &w)) in js.iter().zip(rs).zip(&weights).enumerate() {
-                let g = gradients.get(n).copied().unwrap_or(0.0);
+                let g = if GRADIENT { chunk.f[first + n] } else { 0.0 };
                 f(j as usize, r, r[0] * r[0] + r[1] * r[1], g, w);
             }
         }
+    }
+
+    /// The chunk holding particle i's pairs, and their range in it.
+    #[inline(always)]
+    fn pairs_of(&self, i: usize) -> (&PairChunk, usize, usize) {
+        debug_assert!(i < self.listed, "particle {i} is not in the pair list");
+        let chunk = &self.pairs[i / PAIR_CHUNK];
+        let k = i % PAIR_CHUNK;
+        (
+            chunk,
+            chunk.offsets[k] as usize,
+            chunk.offsets[k + 1] as usize,
+        )
     }
 
     /// Calls `f(j, r)` for every particle j with |x − r_j| < radius, for any

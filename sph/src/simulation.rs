@@ -175,10 +175,10 @@ impl Simulation {
         };
         let mut cells = CellList::with_skin(lo, hi, kernel.support(), skin, geometry.period);
         particles.permute(cells.sort_order(&particles.pos));
-        if config.solver.scheme == Scheme::Wcsph {
-            cells.build_pairs(&particles.pos);
-        } else {
+        if weighs_pairs(config.solver.scheme) {
             with_kernel!(kernel, |k| cells.build_weighed_pairs(&particles.pos, &k));
+        } else {
+            cells.build_pairs(&particles.pos);
         }
         let nu = config.fluid.viscosity();
         let integrator = match config.solver.scheme {
@@ -397,13 +397,11 @@ impl Simulation {
             self.particles
                 .permute(self.cells.sort_order(&self.particles.pos));
         }
-        // The projection step reads F in four passes over the pairs; the
-        // weakly compressible step in one, which evaluates it itself.
-        if matches!(self.integrator, Integrator::Wcsph(_)) {
-            self.cells.build_pairs(&self.particles.pos);
-        } else {
+        if weighs_pairs(self.config.solver.scheme) {
             let pos = &self.particles.pos;
             with_kernel!(self.kernel, |k| self.cells.build_weighed_pairs(pos, &k));
+        } else {
+            self.cells.build_pairs(&self.particles.pos);
         }
     }
 
@@ -411,13 +409,9 @@ impl Simulation {
     /// operators that read F (outputs between steps).
     fn sort_weighed(&mut self) {
         self.sort();
-        if matches!(self.integrator, Integrator::Wcsph(_)) {
-            self.weigh_pairs();
+        if !weighs_pairs(self.config.solver.scheme) {
+            with_kernel!(self.kernel, |k| self.cells.weigh_pairs(&k));
         }
-    }
-
-    fn weigh_pairs(&mut self) {
-        with_kernel!(self.kernel, |k| self.cells.weigh_pairs(&k));
     }
 
     fn wcsph_rates(&mut self, eos: &Tait, clock: &mut Instant) {
@@ -1243,6 +1237,13 @@ fn lattice_density<K: Kernel>(k: &K, dx: f64, rho0: f64) -> f64 {
         }
     }
     rho0 * dx * dx * sum
+}
+
+/// Whether a scheme's step weighs its pairs as they are listed: the
+/// projection step reads the kernel's F in four passes over the pairs, the
+/// weakly compressible one in one, which evaluates it itself.
+fn weighs_pairs(scheme: Scheme) -> bool {
+    scheme != Scheme::Wcsph
 }
 
 /// Verlet skin of the weakly compressible scheme's neighbour list, in
