@@ -50,6 +50,8 @@ CASES = [
     ("tau_start_D10_time0.0314", "cylinder_start", ["resolution.dx=0.1"], False),
     ("tau_start_D20_time0.0314", "cylinder_start", [], False),
     ("tau_start_D40_time0.0314", "cylinder_start", ["resolution.dx=0.025"], True),
+    ("tau_start_D40_time0.0314_cfl0.125", "cylinder_start",
+     ["resolution.dx=0.025", "solver.cfl=0.125"], True),
     ("start_D10", "cylinder_start", ALPHA + ["resolution.dx=0.1"], False),
     ("start_D20", "cylinder_start", ALPHA, False),
     ("start_D40", "cylinder_start", ALPHA + ["resolution.dx=0.025"], True),
