@@ -76,8 +76,7 @@ pub fn frame_vorticity(frame: &ParticleFrame, dx: f64) -> Vec<f64> {
     };
     let mut cells = CellList::new(lo, hi, kernel.support(), [None, None]);
     particles.permute(cells.sort_order(&particles.pos));
-    cells.build_pairs(&particles.pos);
-    with_kernel!(kernel, |k| cells.weigh_pairs(&k));
+    with_kernel!(kernel, |k| cells.build_weighed_pairs(&particles.pos, &k));
     let omega = operators::particle_vorticity(&cells, &particles);
     let mut in_frame_order = vec![0.0; omega.len()];
     for (&id, w) in particles.id.iter().zip(omega) {

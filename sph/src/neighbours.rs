@@ -45,7 +45,7 @@ pub struct CellList {
     /// Particle count of the pair list.
     listed: usize,
     /// Whether the pairs of the last build carry their kernel gradient
-    /// factor ([`CellList::weigh_pairs`]).
+    /// factor ([`CellList::build_weighed_pairs`]).
     weighed: bool,
     /// Shift of r_j of each periodic image code of a candidate (see
     /// [`image_code`]; codes 9 to 15 unused).
@@ -71,7 +71,7 @@ struct PairChunk {
     /// r_ij = r_i − r_j, periodic images resolved (pairs only).
     r: Vec<[f64; 2]>,
     /// The kernel's F(|r_ij|) = W'(r)/r of each pair, once per build
-    /// ([`CellList::weigh_pairs`]; pairs only).
+    /// ([`CellList::build_weighed_pairs`]; pairs only).
     f: Vec<f64>,
 }
 
@@ -299,9 +299,11 @@ impl CellList {
         self.list_pairs(pos, None::<&fn(usize, f64) -> f64>);
     }
 
-    /// [`CellList::build_pairs`] and [`CellList::weigh_pairs`] in one pass:
-    /// each particle's F are evaluated as its pairs are listed, while they
-    /// are in cache.
+    /// [`CellList::build_pairs`] with the kernel's gradient factor F(|r_ij|)
+    /// of every pair, each particle's evaluated as its pairs are listed
+    /// (while they are in cache), for the passes that read it
+    /// ([`CellList::for_each_neighbour_gradient`]) instead of evaluating it
+    /// each (its square root and divisions are most of what a pair costs).
     pub fn build_weighed_pairs<K: Kernel>(&mut self, pos: &[[f64; 2]], kernel: &K) {
         let grad = |_: usize, r2: f64| kernel.grad_factor(r2.sqrt());
         self.list_pairs(pos, Some(&grad));
@@ -454,23 +456,8 @@ impl CellList {
         });
     }
 
-    /// Evaluates the kernel's gradient factor F(|r_ij|) once for every pair
-    /// of the last [`CellList::build_pairs`], for the passes of the step
-    /// that read it ([`CellList::for_each_neighbour_gradient`]) instead of
-    /// evaluating it each (its square root and divisions are most of what a
-    /// pair costs).
-    pub fn weigh_pairs<K: Kernel>(&mut self, kernel: &K) {
-        let weight = |_: usize, r2: f64| kernel.grad_factor(r2.sqrt());
-        self.pairs.par_iter_mut().for_each(|chunk| {
-            chunk.f.clear();
-            chunk.f.resize(chunk.j.len(), 0.0);
-            weigh(&weight, &chunk.j, &chunk.r, &mut chunk.f);
-        });
-        self.weighed = true;
-    }
-
     /// [`CellList::for_each_neighbour`] with the pair's gradient factor of
-    /// [`CellList::weigh_pairs`]: `f(j, r_ij, |r_ij|², F)`.
+    /// [`CellList::build_weighed_pairs`]: `f(j, r_ij, |r_ij|², F)`.
     ///
     /// # Panics
     /// If the pairs of the last build were not weighed.
@@ -480,7 +467,7 @@ impl CellList {
         i: usize,
         mut f: F,
     ) {
-        assert!(self.weighed, "pairs read with F before weigh_pairs");
+        assert!(self.weighed, "pairs read with F before build_weighed_pairs");
         let (chunk, a, b) = self.pairs_of(i);
         for ((&j, &r), &g) in chunk.j[a..b].iter().zip(&chunk.r[a..b]).zip(&chunk.f[a..b]) {
             f(j as usize, r, r[0] * r[0] + r[1] * r[1], g);
@@ -519,7 +506,7 @@ impl CellList {
     }
 
     /// [`CellList::for_each_neighbour_weighted`] with the pair's gradient
-    /// factor of [`CellList::weigh_pairs`] as well: `f(j, r_ij, |r_ij|², F, weight)`.
+    /// factor of [`CellList::build_weighed_pairs`] as well: `f(j, r_ij, |r_ij|², F, weight)`.
     ///
     /// # Panics
     /// If the pairs of the last build were not weighed.
@@ -530,7 +517,7 @@ impl CellList {
         W: Fn(usize, f64) -> T,
         F: FnMut(usize, [f64; 2], f64, f64, T),
     {
-        assert!(self.weighed, "pairs read with F before weigh_pairs");
+        assert!(self.weighed, "pairs read with F before build_weighed_pairs");
         self.visit_weighted::<true, _, _, _>(i, weight, f);
     }
 
@@ -864,40 +851,54 @@ mod tests {
     #[test]
     fn weighed_pairs_carry_the_kernels_gradient_factor_of_their_separation() {
         use crate::kernel::{CubicSpline, Kernel};
-        for period in [[None, None], [Some(1.0), Some(0.8)]] {
-            let mut rng = Rng::new(11);
-            let pos: Vec<[f64; 2]> = (0..1200)
-                .map(|_| [rng.uniform() * 1.0, rng.uniform() * 0.8])
-                .collect();
-            let k = CubicSpline::new(0.05);
-            let mut cells = CellList::new([0.0, 0.0], [1.0, 0.8], k.support(), period);
-            let order = cells.sort_order(&pos).to_vec();
-            let sorted: Vec<[f64; 2]> = order.iter().map(|&o| pos[o as usize]).collect();
-            cells.build_weighed_pairs(&sorted, &k);
-            let listed: Vec<Vec<(usize, f64)>> = (0..sorted.len())
-                .map(|i| {
-                    let mut pairs = Vec::new();
-                    cells.for_each_neighbour_gradient(i, |j, _r, r2, g| {
-                        assert_eq!(g.to_bits(), k.grad_factor(r2.sqrt()).to_bits(), "{i}, {j}");
-                        pairs.push((j, g));
-                    });
-                    pairs
-                })
-                .collect();
-            // The same pairs and factors as listing first and weighing after.
-            cells.build_pairs(&sorted);
-            cells.weigh_pairs(&k);
-            for (i, pairs) in listed.iter().enumerate() {
-                let mut again = Vec::new();
-                cells.for_each_neighbour_gradient(i, |j, _, _, g| again.push((j, g)));
-                assert_eq!(&again, pairs, "particle {i}");
+        let k = CubicSpline::new(0.05);
+        // Without a skin, and with one and moves below half of it (the pairs
+        // picked from the binning's candidates); bounded and periodic.
+        for skin in [0.0, 0.02] {
+            for period in [[None, None], [Some(1.0), Some(0.8)]] {
+                let mut rng = Rng::new(11);
+                let pos: Vec<[f64; 2]> = (0..1200)
+                    .map(|_| [rng.uniform() * 1.0, rng.uniform() * 0.8])
+                    .collect();
+                let mut cells =
+                    CellList::with_skin([0.0, 0.0], [1.0, 0.8], k.support(), skin, period);
+                let order = cells.sort_order(&pos).to_vec();
+                let sorted: Vec<[f64; 2]> = order.iter().map(|&o| pos[o as usize]).collect();
+                let moved: Vec<[f64; 2]> = sorted
+                    .iter()
+                    .map(|p| {
+                        let step = 0.3 * skin;
+                        [
+                            p[0] + step * (rng.uniform() - 0.5),
+                            p[1] + step * (rng.uniform() - 0.5),
+                        ]
+                    })
+                    .collect();
+                cells.build_weighed_pairs(&moved, &k);
+                let listed: Vec<Vec<(usize, [u64; 2])>> = (0..moved.len())
+                    .map(|i| {
+                        let mut pairs = Vec::new();
+                        cells.for_each_neighbour_gradient(i, |j, r, r2, g| {
+                            assert_eq!(g.to_bits(), k.grad_factor(r2.sqrt()).to_bits(), "{i}, {j}");
+                            pairs.push((j, r.map(f64::to_bits)));
+                        });
+                        pairs
+                    })
+                    .collect();
+                // The same pairs as the unweighed list.
+                cells.build_pairs(&moved);
+                for (i, pairs) in listed.iter().enumerate() {
+                    let mut again = Vec::new();
+                    cells.for_each_neighbour(i, |j, r, _| again.push((j, r.map(f64::to_bits))));
+                    assert_eq!(&again, pairs, "particle {i}, skin {skin}");
+                }
+                check_against_brute_force(&cells, &moved, k.support(), period);
             }
-            check_against_brute_force(&cells, &sorted, k.support(), period);
         }
     }
 
     #[test]
-    #[should_panic(expected = "before weigh_pairs")]
+    #[should_panic(expected = "before build_weighed_pairs")]
     fn unweighed_pairs_refuse_to_give_a_gradient_factor() {
         let pos = vec![[0.1, 0.1], [0.15, 0.1]];
         let mut cells = CellList::new([0.0, 0.0], [1.0, 1.0], 0.2, [None, None]);

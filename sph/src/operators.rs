@@ -1,7 +1,7 @@
 //! SPH operators over particle pairs (DESIGN §2). Each is a parallel loop over
 //! the particles that need it; each particle sums over its neighbours in cell
 //! order, so results do not depend on the thread count. The kernel gradient
-//! factor F of a pair is the one [`CellList::weigh_pairs`] evaluated once
+//! factor F of a pair is the one [`CellList::build_weighed_pairs`] evaluated once
 //! per build of the pairs.
 
 use crate::kernel::Kernel;

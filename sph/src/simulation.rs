@@ -175,11 +175,12 @@ impl Simulation {
         };
         let mut cells = CellList::with_skin(lo, hi, kernel.support(), skin, geometry.period);
         particles.permute(cells.sort_order(&particles.pos));
-        if weighs_pairs(config.solver.scheme) {
-            with_kernel!(kernel, |k| cells.build_weighed_pairs(&particles.pos, &k));
-        } else {
-            cells.build_pairs(&particles.pos);
-        }
+        list_pairs(
+            &mut cells,
+            &particles.pos,
+            kernel,
+            weighs_pairs(config.solver.scheme),
+        );
         let nu = config.fluid.viscosity();
         let integrator = match config.solver.scheme {
             Scheme::Wcsph => {
@@ -391,27 +392,23 @@ impl Simulation {
     }
 
     /// Re-bins and re-sorts the particles by cell unless the binning holds,
-    /// and lists their neighbours.
+    /// and lists their neighbours, weighed as the scheme's step needs.
     fn sort(&mut self) {
-        if !self.cells.binning_holds(&self.particles.pos) {
-            self.particles
-                .permute(self.cells.sort_order(&self.particles.pos));
-        }
-        if weighs_pairs(self.config.solver.scheme) {
-            let pos = &self.particles.pos;
-            with_kernel!(self.kernel, |k| self.cells.build_weighed_pairs(pos, &k));
-        } else {
-            self.cells.build_pairs(&self.particles.pos);
-        }
+        self.sort_with(weighs_pairs(self.config.solver.scheme));
     }
 
     /// [`Self::sort`] with the pairs weighed whatever the scheme, for the
     /// operators that read F (outputs between steps).
     fn sort_weighed(&mut self) {
-        self.sort();
-        if !weighs_pairs(self.config.solver.scheme) {
-            with_kernel!(self.kernel, |k| self.cells.weigh_pairs(&k));
+        self.sort_with(true);
+    }
+
+    fn sort_with(&mut self, weighed: bool) {
+        if !self.cells.binning_holds(&self.particles.pos) {
+            self.particles
+                .permute(self.cells.sort_order(&self.particles.pos));
         }
+        list_pairs(&mut self.cells, &self.particles.pos, self.kernel, weighed);
     }
 
     fn wcsph_rates(&mut self, eos: &Tait, clock: &mut Instant) {
@@ -1244,6 +1241,16 @@ fn lattice_density<K: Kernel>(k: &K, dx: f64, rho0: f64) -> f64 {
 /// weakly compressible one in one, which evaluates it itself.
 fn weighs_pairs(scheme: Scheme) -> bool {
     scheme != Scheme::Wcsph
+}
+
+/// Lists the pairs of the sorted positions `pos` binned in `cells`, each
+/// with the kernel's gradient factor when `weighed`.
+fn list_pairs(cells: &mut CellList, pos: &[[f64; 2]], kernel: AnyKernel, weighed: bool) {
+    if weighed {
+        with_kernel!(kernel, |k| cells.build_weighed_pairs(pos, &k));
+    } else {
+        cells.build_pairs(pos);
+    }
 }
 
 /// Verlet skin of the weakly compressible scheme's neighbour list, in
