@@ -438,8 +438,10 @@ fn solve_if_well_conditioned<const N: usize, const L: usize>(
 }
 
 /// Sources gathered per block of [`fit_batch`] before their weights and
-/// moments are evaluated together.
+/// moments are evaluated together (a power of two: the gathering masks its
+/// index with it).
 const SOURCE_BLOCK: usize = 64;
+const _: () = assert!(SOURCE_BLOCK.is_power_of_two());
 
 /// Lanes of the moment sums in [`fit_batch`] (four doubles to an AVX2
 /// register).
@@ -534,18 +536,24 @@ fn moments_over_particles(
     let mut u = [0.0; SOURCE_BLOCK];
     let mut kept = 0;
     let mut gather = |first: usize, end: usize, shift: [f64; 2]| {
+        // The count in a register for the run (not through the closure's
+        // capture), and masked to the block so that the stores need no
+        // bounds check: it is below SOURCE_BLOCK here.
+        let mut k = kept;
         for (p, &v) in pos[first..end].iter().zip(&value[first..end]) {
             let o = [(p[0] + shift[0]) - x[0], (p[1] + shift[1]) - x[1]];
             // Every candidate written, kept by advancing only when inside.
-            dx[kept] = o[0];
-            dy[kept] = o[1];
-            u[kept] = v;
-            kept += (o[0] * o[0] + o[1] * o[1] < r2max) as usize;
-            if kept == SOURCE_BLOCK {
+            let slot = k & (SOURCE_BLOCK - 1);
+            dx[slot] = o[0];
+            dy[slot] = o[1];
+            u[slot] = v;
+            k += (o[0] * o[0] + o[1] * o[1] < r2max) as usize;
+            if k == SOURCE_BLOCK {
                 lanes.add_block(&dx, &dy, &u, inv_radius);
-                kept = 0;
+                k = 0;
             }
         }
+        kept = k;
     };
     match bands {
         Some(bands) => {
