@@ -1,11 +1,12 @@
 #!/usr/bin/env python3
 """The refinement table of the README (section "Forces on a body"): every
 scene with a body, on isph-fem and on wcsph, at its default dx, half and a
-quarter of it. The default and the half spacing run to t = 1 or for about 15
-steps of the scheme's CFL limit, whichever is longer (never past the scene's
-end); the quarter spacing runs for about 15 steps (its cost grows as dx^-3
-to t = 1). Writes
-docs/refinement.csv and prints the table.
+quarter of it (FACTORS: fewer where the quarter does not fit the machine).
+The coarser spacings run to t = 1 or for about 15 steps of the scheme's CFL
+limit, whichever is longer (never past the scene's end); the finest runs for
+about 15 steps (its cost grows as dx^-3 to t = 1). Writes
+docs/refinement.csv (the rows of the scenes not named on the command line
+stay as they were) and prints the table.
 
     cargo build --release && python3 docs/refinement.py [--reuse] [scene ...]
 
@@ -34,6 +35,10 @@ SCENES = [
     "fish_free_swim",
 ]
 SCHEMES = ["isph-fem", "wcsph"]
+# The spacings of each scene over its dx: dx, dx/2 and dx/4, but for
+# cylinder_start, whose default is D/50 (598 000 fluid particles): dx/4 is
+# 9.6 million particles, beyond this machine's 23 GB; its finest is dx/2.
+FACTORS = {"cylinder_start": (1, 2)}
 
 
 def step_estimate(config, scheme, dx):
@@ -53,10 +58,12 @@ def main():
         config = tomllib.loads((ROOT / "configs" / f"{scene}.toml").read_text())
         dx0 = config["resolution"]["dx"]
         for scheme in SCHEMES:
-            for factor in (1, 2, 4):
+            factors = FACTORS.get(scene, (1, 2, 4))
+            for factor in factors:
                 dx = dx0 / factor
                 fifteen = 15 * step_estimate(config, scheme, dx)
-                end = min(config["time"]["end"], max(1.0, fifteen) if factor < 4 else fifteen)
+                finest = factor == factors[-1]
+                end = min(config["time"]["end"], fifteen if finest else max(1.0, fifteen))
                 label = f"{scene}_{scheme}_dx{dx:g}_t{end:.4g}"
                 out = OUT / label
                 summary = out / "summary.json"
@@ -80,6 +87,11 @@ def main():
     target = ROOT / "docs" / "refinement.csv"
     keys = ["scene", "scheme", "dx", "t_end", "particles", "steps", "t_reached",
             "max_penetrations", "cpu_s", "status"]
+    # The rows of the scenes not run this time stay as they were.
+    if target.exists():
+        kept = [r for r in csv.DictReader(open(target)) if r["scene"] not in scenes]
+        order = {name: i for i, name in enumerate(SCENES)}
+        rows = sorted(kept + rows, key=lambda r: order.get(r["scene"], len(order)))
     with open(target, "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=keys)
         writer.writeheader()
