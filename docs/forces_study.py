@@ -96,7 +96,8 @@ CASES = [
     ("moving_cylinder_gmres4", "moving_cylinder_re1000", MOVING_A03 + GMRES, False),
     ("moving_cylinder_gmres8", "moving_cylinder_re1000", MOVING_A03 + GMRES + ["pressure.body_passes=8"], False),
     ("moving_cylinder_p0", "moving_cylinder_re1000", MOVING_A03 + ["pressure.body_passes=0"], False),
-    # The density term's α: 0.15 (the default now), 0.3 and 0.1 at three spacings.
+    # The density term's α: 0.15 (the default now) and 0.3 at five spacings, 0.1 at three,
+    # 0.2 and 0.05 at dx = 0.1; the cases without an α in their name are α = 0.3.
     ("moving_cylinder_a0.15", "moving_cylinder_re1000", [], False),
     ("moving_cylinder_a0.1", "moving_cylinder_re1000", ["pressure.density_relaxation=0.1"], False),
     ("moving_cylinder_a0.2", "moving_cylinder_re1000", ["pressure.density_relaxation=0.2"], False),

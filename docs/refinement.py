@@ -89,11 +89,12 @@ def main():
             "max_penetrations", "cpu_s", "status"]
     # The rows of the scenes not run this time stay as they were.
     if target.exists():
-        kept = [r for r in csv.DictReader(open(target)) if r["scene"] not in scenes]
+        with open(target, newline="") as f:
+            kept = [r for r in csv.DictReader(f) if r["scene"] not in scenes]
         order = {name: i for i, name in enumerate(SCENES)}
         rows = sorted(kept + rows, key=lambda r: order.get(r["scene"], len(order)))
     with open(target, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=keys)
+        writer = csv.DictWriter(f, fieldnames=keys, extrasaction="ignore")
         writer.writeheader()
         writer.writerows(rows)
     print("| scene | scheme | dx | particles | steps | t reached | max penetrations | CPU s | status |")
