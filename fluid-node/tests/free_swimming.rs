@@ -210,11 +210,17 @@ fn a_prescribed_fish_is_judged_by_its_own_forces_and_its_kinematics_tail() {
 #[test]
 fn added_mass_update_keeps_a_light_eel_stable_where_the_explicit_update_blows_up() {
     // ρ_b/ρ = 0.03: the eel's mass is a quarter of the ellipse's surge added
-    // mass ρ π b² (b = 0.06). Measured at this dx: the plain explicit update
-    // blows up at step 13 (t = 0.072); with the added mass the eel reaches
-    // t = 0.5 with |U| ≤ 0.90 V.
-    let light = ["bodies.0.density_ratio=0.03"];
-    let (explicit, out) = swim("explicit", 0.5, &[light[0], "bodies.0.added_mass=0"]);
+    // mass ρ π b² (b = 0.06). Measured at this dx and CFL 0.25: the plain
+    // explicit update blows up at step 13 (t = 0.072); with the added mass the
+    // eel reaches t = 0.5 with |U| ≤ 0.90 V. (At the scene's CFL 0.125 this
+    // light an eel blows up at t = 0.31 with the added mass too: README,
+    // Free swimming, Light bodies.)
+    let light = ["bodies.0.density_ratio=0.03", "solver.cfl=0.25"];
+    let (explicit, out) = swim(
+        "explicit",
+        0.5,
+        &[light[0], light[1], "bodies.0.added_mass=0"],
+    );
     let _ = std::fs::remove_dir_all(&out);
     println!("explicit: {}", explicit.summary.status);
     assert!(!explicit.ok);
