@@ -1,0 +1,95 @@
+#!/usr/bin/env python3
+"""Where the noise of a translating body's drag lies in frequency (README,
+"Forces on a body"): for each run directory given, C_D(t) of its drag.csv
+over t_R >= 1, resampled at the run's median step, less a quartic fit
+(the physical trend), Hann-windowed; its power spectrum summed in bands of
+f dx / U (f in 1 / time unit, so that f dx / U is how often the signal turns
+over per spacing of travel). Prints one row per run: the share of the noise
+power in each band, and the lag-1 autocorrelation of the detrended signal.
+
+    python3 docs/force_spectrum.py out/forces_study/moving_cylinder out/forces_study/tau_start_D40_time0.0314
+
+Standard library only (a direct DFT: a few thousand samples at most).
+"""
+import cmath
+import csv
+import json
+import math
+import sys
+from pathlib import Path
+
+BANDS = [(0.0, 0.1), (0.1, 0.3), (0.3, 0.6), (0.6, 1.0), (1.0, 1.5), (1.5, 2.5), (2.5, 5.0)]
+
+
+def polyfit_residual(t, y, degree=4):
+    """y less its least-squares polynomial of `degree` in t (normal equations
+    on t scaled to [-1, 1])."""
+    lo, hi = t[0], t[-1]
+    s = [2.0 * (x - lo) / (hi - lo) - 1.0 for x in t]
+    n = degree + 1
+    a = [[sum(x ** (i + j) for x in s) for j in range(n)] for i in range(n)]
+    b = [sum(v * x ** i for x, v in zip(s, y)) for i in range(n)]
+    for c in range(n):  # Gaussian elimination with partial pivoting
+        p = max(range(c, n), key=lambda r: abs(a[r][c]))
+        a[c], a[p], b[c], b[p] = a[p], a[c], b[p], b[c]
+        for r in range(c + 1, n):
+            f = a[r][c] / a[c][c]
+            for k in range(c, n):
+                a[r][k] -= f * a[c][k]
+            b[r] -= f * b[c]
+    coef = [0.0] * n
+    for c in reversed(range(n)):
+        coef[c] = (b[c] - sum(a[c][k] * coef[k] for k in range(c + 1, n))) / a[c][c]
+    return [v - sum(coef[i] * x ** i for i in range(n)) for x, v in zip(s, y)]
+
+
+def spectrum(run):
+    summary = json.loads((run / "summary.json").read_text())
+    dx = summary["dx"]
+    rows = list(csv.DictReader(open(run / "drag.csv")))
+    t = [float(r["t"]) for r in rows]
+    t_r = [float(r["t_r"]) for r in rows]
+    cd = [float(r["cd"]) for r in rows]
+    # U = t_R R / t, R half the frontal width.
+    radius = 0.5 * summary["drag"][0]["frontal_width"]
+    speed = t_r[-1] * radius / t[-1]
+    keep = [i for i in range(len(t)) if t_r[i] >= 1.0]
+    t, cd = [t[i] for i in keep], [cd[i] for i in keep]
+    steps = sorted(b - a for a, b in zip(t, t[1:]))
+    dt = steps[len(steps) // 2]
+    n = int((t[-1] - t[0]) / dt)
+    grid = [t[0] + k * dt for k in range(n)]
+    sampled, j = [], 0
+    for x in grid:
+        while t[j + 1] < x:
+            j += 1
+        w = (x - t[j]) / (t[j + 1] - t[j])
+        sampled.append(cd[j] + w * (cd[j + 1] - cd[j]))
+    y = polyfit_residual(grid, sampled)
+    lag1 = sum(a * b for a, b in zip(y, y[1:])) / sum(a * a for a in y)
+    window = [0.5 - 0.5 * math.cos(2 * math.pi * k / (n - 1)) for k in range(n)]
+    yw = [a * w for a, w in zip(y, window)]
+    power = []
+    for m in range(n // 2 + 1):
+        z = sum(v * cmath.exp(-2j * math.pi * m * k / n) for k, v in enumerate(yw))
+        power.append((m / (n * dt) * dx / speed, abs(z) ** 2))
+    total = sum(p for _, p in power)
+    shares = [sum(p for f, p in power if lo <= f < hi) / total for lo, hi in BANDS]
+    return dx, speed, dt, shares, lag1
+
+
+def main():
+    runs = [Path(a) for a in sys.argv[1:]]
+    if not runs:
+        raise SystemExit(__doc__)
+    head = " | ".join(f"{lo}–{hi}" for lo, hi in BANDS)
+    print(f"| run | dx | U | Δt | {head} (f dx/U) | lag-1 autocorrelation |")
+    print("|---|---|---|---|" + "---|" * len(BANDS) + "---|")
+    for run in runs:
+        dx, speed, dt, shares, lag1 = spectrum(run)
+        cells = " | ".join(f"{s:.2f}" for s in shares)
+        print(f"| {run.name} | {dx:g} | {speed:g} | {dt:.3g} | {cells} | {lag1:.2f} |")
+
+
+if __name__ == "__main__":
+    main()
