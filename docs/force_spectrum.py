@@ -8,6 +8,7 @@ over per spacing of travel). Prints one row per run: the share of the noise
 power in each band, and the lag-1 autocorrelation of the detrended signal.
 
     python3 docs/force_spectrum.py out/forces_study/moving_cylinder out/forces_study/tau_start_D40_time0.0314
+    python3 docs/force_spectrum.py --bands 0.35-0.45,0.45-0.55,0.55-0.65,0.85-0.95,0.95-1.05,1.05-1.15 RUN...
 
 Standard library only (a direct DFT: a few thousand samples at most).
 """
@@ -43,7 +44,7 @@ def polyfit_residual(t, y, degree=4):
     return [v - sum(coef[i] * x ** i for i in range(n)) for x, v in zip(s, y)]
 
 
-def spectrum(run):
+def spectrum(run, bands):
     summary = json.loads((run / "summary.json").read_text())
     dx = summary["dx"]
     rows = list(csv.DictReader(open(run / "drag.csv")))
@@ -74,19 +75,24 @@ def spectrum(run):
         z = sum(v * cmath.exp(-2j * math.pi * m * k / n) for k, v in enumerate(yw))
         power.append((m / (n * dt) * dx / speed, abs(z) ** 2))
     total = sum(p for _, p in power)
-    shares = [sum(p for f, p in power if lo <= f < hi) / total for lo, hi in BANDS]
+    shares = [sum(p for f, p in power if lo <= f < hi) / total for lo, hi in bands]
     return dx, speed, dt, shares, lag1
 
 
 def main():
-    runs = [Path(a) for a in sys.argv[1:]]
+    args = sys.argv[1:]
+    bands = BANDS
+    if args[:1] == ["--bands"] and len(args) > 1:
+        bands = [tuple(float(x) for x in b.split("-")) for b in args[1].split(",")]
+        args = args[2:]
+    runs = [Path(a) for a in args]
     if not runs:
         raise SystemExit(__doc__)
-    head = " | ".join(f"{lo}–{hi}" for lo, hi in BANDS)
+    head = " | ".join(f"{lo:g}–{hi:g}" for lo, hi in bands)
     print(f"| run | dx | U | Δt | {head} (f dx/U) | lag-1 autocorrelation |")
-    print("|---|---|---|---|" + "---|" * len(BANDS) + "---|")
+    print("|---|---|---|---|" + "---|" * len(bands) + "---|")
     for run in runs:
-        dx, speed, dt, shares, lag1 = spectrum(run)
+        dx, speed, dt, shares, lag1 = spectrum(run, bands)
         cells = " | ".join(f"{s:.2f}" for s in shares)
         print(f"| {run.name} | {dx:g} | {speed:g} | {dt:.3g} | {cells} | {lag1:.2f} |")
 
