@@ -116,6 +116,10 @@ CASES = [
     ("moving_cylinder_a0.15_dx0.04", "moving_cylinder_re1000", ["resolution.dx=0.04"], True),
     ("moving_cylinder_a0.15_A1", "moving_cylinder_re1000", ["solver.shifting_coefficient=1"], False),
     ("moving_cylinder_a0.15_A3", "moving_cylinder_re1000", ["solver.shifting_coefficient=3"], False),
+    # Smoother operators do not lower the scatter.
+    ("moving_cylinder_a0.15_h1.5", "moving_cylinder_re1000", ["solver.h_over_dx=1.5"], False),
+    ("moving_cylinder_a0.15_mls4", "moving_cylinder_re1000", ["pressure.mls_radius_over_dx=4"], False),
+    ("moving_cylinder_a0.15_element1", "moving_cylinder_re1000", ["pressure.element_size_over_dx=1"], False),
     # Without the density term: the sequential passes blow up at step 20, GMRES's do not.
     ("moving_cylinder_a0", "moving_cylinder_re1000", ["pressure.density_relaxation=0"], False),
     ("moving_cylinder_a0_gmres4", "moving_cylinder_re1000",
