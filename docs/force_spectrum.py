@@ -4,8 +4,13 @@
 over t_R >= 1, resampled at the run's median step, less a quartic fit
 (the physical trend), Hann-windowed; its power spectrum summed in bands of
 f dx / U (f in 1 / time unit, so that f dx / U is how often the signal turns
-over per spacing of travel). Prints one row per run: the share of the noise
-power in each band, and the lag-1 autocorrelation of the detrended signal.
+over per spacing of travel; U = t_R R / t from the last row of drag.csv,
+R half the frontal width of summary.json, a body at constant speed).
+Prints one row per run: the share of the noise power in each band (of the
+whole one-sided spectrum, so the shares need not add up to 1 when power
+lies outside the bands; the quartic trend also removes most of the lowest
+band in a short record), and the lag-1 autocorrelation of the detrended
+signal, per resampled step (not comparable across steps of different Δt).
 
     python3 docs/force_spectrum.py out/forces_study/moving_cylinder out/forces_study/tau_start_D40_time0.0314
     python3 docs/force_spectrum.py --bands 0.35-0.45,0.45-0.55,0.55-0.65,0.85-0.95,0.95-1.05,1.05-1.15 RUN...

@@ -63,8 +63,8 @@ fn free_swimmer_accelerates_from_rest_against_its_travelling_wave() {
         s.t_end, end.position[0], end.velocity, eel.speed_over_wave_speed, max_speed
     );
     // The wave runs head → tail (+x): the eel swims towards −x, and it moves
-    // at a sizeable fraction of the wave speed (0.38 V over the third period,
-    // 0.63 L from the start, measured at this dx).
+    // at a sizeable fraction of the wave speed (0.34 V over the third period,
+    // 0.69 L from the start, measured at this dx and the scene's CFL 0.125).
     assert!(end.velocity[0] < 0.0, "{end:?}");
     assert!(start - end.position[0] > 0.3, "{start} → {end:?}");
     let v = eel.wave_speed;
@@ -93,7 +93,7 @@ fn free_swimmer_accelerates_from_rest_against_its_travelling_wave() {
         "{eel:?} {thrust_mean}"
     );
     // Self-propelled: the mean force is the mass times a small mean
-    // acceleration, a fraction of the force's swing (0.03 of the RMS, measured).
+    // acceleration, a fraction of the force's swing (0.04 of the RMS, measured).
     let rms = eel.thrust_rms.unwrap();
     assert!(
         thrust_mean.abs() < 0.25 * rms,
@@ -102,7 +102,7 @@ fn free_swimmer_accelerates_from_rest_against_its_travelling_wave() {
     let power = eel.power_mean.unwrap();
     assert!(power > 0.0, "the eel spends power: {power}");
     // The tail, relative to the centre of mass, swings at least the
-    // envelope's 2 A(L) = 0.25 L (the recoil adds the centroid's sway; 0.293
+    // envelope's 2 A(L) = 0.25 L (the recoil adds the centroid's sway; 0.286
     // measured at this dx).
     let excursion = eel.tail_excursion.unwrap();
     assert!((0.25..0.32).contains(&excursion), "{excursion}");
@@ -113,7 +113,7 @@ fn free_swimmer_accelerates_from_rest_against_its_travelling_wave() {
         power / (eel.mass * u)
     ));
     // The pressure thrust drives it against the viscous drag: a Froude
-    // efficiency between 0 and 1 (0.06 measured).
+    // efficiency between 0 and 1 (0.17 measured).
     let eta = eel.froude_efficiency.unwrap();
     assert!(eta > 0.0 && eta < 1.0, "{eta}");
     assert!(close(eta, eel.thrust_pressure_mean.unwrap() * u / power));
