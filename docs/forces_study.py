@@ -116,6 +116,11 @@ CASES = [
     ("moving_cylinder_a0.15_dx0.04", "moving_cylinder_re1000", ["resolution.dx=0.04"], True),
     ("moving_cylinder_a0.15_A1", "moving_cylinder_re1000", ["solver.shifting_coefficient=1"], False),
     ("moving_cylinder_a0.15_A3", "moving_cylinder_re1000", ["solver.shifting_coefficient=3"], False),
+    # The number of sequential passes: the mean C_D falls as they grow.
+    ("moving_cylinder_a0.15_p1", "moving_cylinder_re1000", ["pressure.body_passes=1"], False),
+    ("moving_cylinder_a0.15_p2", "moving_cylinder_re1000", ["pressure.body_passes=2"], False),
+    ("moving_cylinder_a0.15_p6", "moving_cylinder_re1000", ["pressure.body_passes=6"], False),
+    ("moving_cylinder_a0.15_p8", "moving_cylinder_re1000", ["pressure.body_passes=8"], False),
     # Smoother operators do not lower the scatter.
     ("moving_cylinder_a0.15_h1.5", "moving_cylinder_re1000", ["solver.h_over_dx=1.5"], False),
     ("moving_cylinder_a0.15_mls4", "moving_cylinder_re1000", ["pressure.mls_radius_over_dx=4"], False),
