@@ -58,6 +58,9 @@ CASES = [
      ["resolution.dx=0.025", "solver.cfl=0.125"], True),
     ("tau_start_D45_time0.0314", "cylinder_start", ["resolution.dx=0.022222222222222223"], True),
     ("tau_start_D50_time0.0314", "cylinder_start", [], True),
+    # More passes: does the D/40–D/50 bias come from the passes' iteration?
+    ("tau_start_D40_seq8", "cylinder_start", ["resolution.dx=0.025", "pressure.body_passes=8"], True),
+    ("tau_start_D50_gmres8", "cylinder_start", GMRES + ["pressure.body_passes=8"], True),
     ("start_D10", "cylinder_start", ALPHA + ["resolution.dx=0.1"], False),
     ("start_D20", "cylinder_start", D20 + ALPHA, False),
     ("start_D40", "cylinder_start", ALPHA + ["resolution.dx=0.025"], True),
