@@ -740,26 +740,22 @@ pub struct Band {
 /// Room in a chunk for what it held last time and an eighth more, so that
 /// a list does not keep the slack of doubling; emptied.
 fn refill(chunk: &mut PairChunk) {
-    let want = chunk.j.len() + chunk.j.len() / 8;
-    let want_r = chunk.r.len() + chunk.r.len() / 8;
-    let want_f = chunk.f.len() + chunk.f.len() / 8;
     chunk.offsets.clear();
-    chunk.j.clear();
-    chunk.r.clear();
-    chunk.f.clear();
-    if chunk.j.capacity() > want + want / 4 {
-        chunk.j.shrink_to(want);
-    }
-    if chunk.r.capacity() > want_r + want_r / 4 {
-        chunk.r.shrink_to(want_r);
-    }
-    if chunk.f.capacity() > want_f + want_f / 4 {
-        chunk.f.shrink_to(want_f);
-    }
-    chunk.j.reserve_exact(want);
-    chunk.r.reserve_exact(want_r);
-    chunk.f.reserve_exact(want_f);
+    refill_list(&mut chunk.j);
+    refill_list(&mut chunk.r);
+    refill_list(&mut chunk.f);
     chunk.offsets.push(0);
+}
+
+/// One list of [`refill`]: emptied, with room for its last length and an
+/// eighth more (shrunk first when it holds a quarter more than that).
+fn refill_list<T>(list: &mut Vec<T>) {
+    let want = list.len() + list.len() / 8;
+    list.clear();
+    if list.capacity() > want + want / 4 {
+        list.shrink_to(want);
+    }
+    list.reserve_exact(want);
 }
 
 /// F of the pairs listed in `chunk` since its last offset, by `grad`
