@@ -71,6 +71,19 @@ fn no_fluid_particle_ends_inside_the_undulating_fish() {
 }
 
 #[test]
+fn the_leech_starts_on_isph_fem_at_half_its_default_spacing() {
+    // With the density term as a fixed α = 0.3 this start blew up at step 29
+    // (t = 0.016): Δt fell to 1.5e-4 and the source's rate α/Δt rose with it.
+    // The scene holds it as a relaxation time τ, whose rate does not.
+    let sim = runs_ten_steps_at("leech_single", "0.01", "0.1");
+    let f = &sim.body_forces[0];
+    assert!(
+        f.fx.is_finite() && f.fy.is_finite() && f.power.is_finite(),
+        "{f:?}"
+    );
+}
+
+#[test]
 fn translating_cylinder_feels_drag_opposite_to_its_motion() {
     let (mut sim, bodies) = scene(
         "moving_cylinder_re1000",
@@ -160,11 +173,16 @@ fn no_fluid_particle_starts_inside_or_against_a_block_a_fish_or_a_leech() {
 #[test]
 fn the_cylinder_runs_at_half_its_default_spacing() {
     // dx = 0.05 blew up within its first 3–11 steps with fluid left inside the body.
-    let (mut sim, bodies) = scene(
-        "moving_cylinder_re1000",
-        &["resolution.dx=0.05", "time.end=1.5", "output.png=false"],
-    );
+    runs_ten_steps_at("moving_cylinder_re1000", "0.05", "1.5");
+}
+
+/// `name` at spacing `dx` to time `end`: at least 10 steps, and no fluid
+/// particle inside a body after any of them ([`run`]).
+fn runs_ten_steps_at(name: &str, dx: &str, end: &str) -> Simulation {
+    let (dx, end) = (format!("resolution.dx={dx}"), format!("time.end={end}"));
+    let (mut sim, bodies) = scene(name, &[&dx, &end, "output.png=false"]);
     run(&mut sim, &bodies);
-    assert!(sim.steps >= 10, "{} steps", sim.steps);
+    assert!(sim.steps >= 10, "{name}: {} steps", sim.steps);
     assert_eq!(sim.max_penetrations, 0);
+    sim
 }
