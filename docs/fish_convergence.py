@@ -31,9 +31,11 @@ SCENES = ["fish_single", "leech_single", "fish_pair", "fish_four_aligned", "fish
 
 
 def run(tisph, out, scene, dx, end, sets, reuse, threads):
-    """One run into `out`; its summary (None if there is none)."""
+    """One run into `out`; its summary (None if the run left none)."""
     summary = out / "summary.json"
     if not (reuse and summary.exists()):
+        # A summary of an earlier run must not stand in for this one.
+        summary.unlink(missing_ok=True)
         command = [str(tisph), "run", scene, "--standalone", "--quiet", "--out", str(out)]
         for s in [f"resolution.dx={dx}", f"time.end={end}", "output.frames=0", "output.png=false"] + sets:
             command += ["--set", s]
@@ -41,7 +43,11 @@ def run(tisph, out, scene, dx, end, sets, reuse, threads):
         env = dict(os.environ)
         if threads:
             env["RAYON_NUM_THREADS"] = str(threads)
-        subprocess.run(command, capture_output=True, text=True, env=env)
+        done = subprocess.run(command, capture_output=True, text=True, env=env)
+        if done.returncode != 0:
+            # A blow-up still writes its summary; anything else is shown here.
+            print(f"{scene} dx {dx:g}: exit {done.returncode}: {done.stderr.strip()[-400:]}",
+                  file=sys.stderr, flush=True)
     return json.loads(summary.read_text()) if summary.exists() else None
 
 
@@ -75,17 +81,18 @@ def main():
         base = {"scene": scene, "scheme": s["scheme"], "dx": dx, "fluid_particles": s["particles"]["fluid"],
                 "steps": s["steps"], "t_end": round(s["t_end"], 4), "cpu_seconds": round(s["cpu_seconds"], 1),
                 "status": s["status"], "max_penetrations": s["max_penetrations"]}
-        for fish in s["swimming"]:
+        for fish in s.get("swimming", []):
             rows.append(dict(base, body=fish["body"], periods=fish["periods"],
                              thrust_mean=fish["thrust_mean"], power_mean=fish["power_mean"]))
     keys = []
     for row in rows:
         keys += [k for k in row if k not in keys]
-    # Rows of scenes not run this time stay in the table.
+    # Rows of (scene, dx) not run this time stay in the table.
+    ran = {(scene, dx) for scene, dx in cases}
     kept = []
     if args.csv.exists():
         with open(args.csv) as f:
-            kept = [r for r in csv.DictReader(f) if r["scene"] not in args.scenes]
+            kept = [r for r in csv.DictReader(f) if (r["scene"], float(r["dx"])) not in ran]
         keys += [k for r in kept for k in r if k not in keys]
     with open(args.csv, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=keys)
@@ -94,16 +101,19 @@ def main():
         w.writerows({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()} for r in rows)
     print(f"wrote {args.csv}", file=sys.stderr)
 
-    # Runs go in the order given (the longest first, with --jobs); the tables
-    # go from the coarsest spacing to the finest.
+    # Runs go scene by scene, each in the order of --dx (put the longest first
+    # with --jobs); the tables go from the coarsest spacing to the finest.
     ladder_dx = sorted(args.dx, reverse=True)
     print("| scene | dx | fluid particles | steps | t reached | CPU s | max penetrations | status |")
     print("|---|---|---|---|---|---|---|---|")
     seen = set()
     for r in sorted(rows, key=lambda r: (args.scenes.index(r["scene"]), -r["dx"])):
-        if (r["scene"], r["dx"]) in seen or "steps" not in r:
+        if (r["scene"], r["dx"]) in seen:
             continue
         seen.add((r["scene"], r["dx"]))
+        if "steps" not in r:
+            print(f"| {r['scene']} | {r['dx']:g} | – | – | – | – | – | {r['status']} |")
+            continue
         print(f"| {r['scene']} | {r['dx']:g} | {r['fluid_particles']} | {r['steps']} | {r['t_end']} | "
               f"{r['cpu_seconds']} | {r['max_penetrations']} | {r['status'][:48]} |")
     print()
@@ -117,18 +127,17 @@ def main():
     for scene, body in bodies:
         ladder = {r["dx"]: r for r in rows if r["scene"] == scene and r.get("body") == body}
         for key in ("thrust_mean", "power_mean"):
-            cells, done = [], []
+            cells, values = [], []
             for dx in ladder_dx:
                 r = ladder.get(dx)
-                if r is None or r["status"] != "ok":
-                    cells.append(r["status"][:24] if r else "–")
-                else:
-                    cells.append(f"{r[key]:.4f}")
-                    done.append((dx, r[key]))
-            apart = relative(done[-2][1], done[-1][1]) if len(done) >= 2 else None
+                ok = r is not None and r["status"] == "ok" and r[key] is not None
+                cells.append(f"{r[key]:.4f}" if ok else (r["status"][:24] if r else "–"))
+                values.append(r[key] if ok else None)
+            # The two (three) finest spacings of the ladder, all finished.
+            apart = relative(values[-2], values[-1]) if len(values) >= 2 and None not in values[-2:] else None
             estimate = "–"
-            if len(done) >= 3:
-                value, order = richardson([d for d, _ in done[-3:]], [v for _, v in done[-3:]])
+            if len(values) >= 3 and None not in values[-3:]:
+                value, order = richardson(ladder_dx[-3:], values[-3:])
                 if value is not None:
                     estimate = f"{value:.4f} ({order:.2f})"
             print(f"| {scene} | {body} | {key} | " + " | ".join(cells)

@@ -76,6 +76,7 @@ fn the_leech_starts_on_isph_fem_at_half_its_default_spacing() {
     // (t = 0.016): Δt fell to 1.5e-4 and the source's rate α/Δt rose with it.
     // The scene holds it as a relaxation time τ, whose rate does not.
     let sim = runs_ten_steps_at("leech_single", "0.01", "0.1");
+    assert!(sim.config.pressure.density_relaxation_time > 0.0);
     let f = &sim.body_forces[0];
     assert!(
         f.fx.is_finite() && f.fy.is_finite() && f.power.is_finite(),
