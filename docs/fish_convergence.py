@@ -8,8 +8,10 @@ of `summary.json` `swimming` (whole periods after the first two) go into
 Then, per fish, the relative difference of the two finest spacings and, when
 three spacings finished, the Richardson estimate and its observed order.
 
-    cargo build --release && python3 docs/fish_convergence.py [--reuse] [--jobs 2] \
-        [--dx 0.04 0.02 0.0125] [scene ...]
+    cargo build --release && python3 docs/fish_convergence.py [scene ...] [--reuse] \
+        [--jobs 2] [--dx 0.04 0.02 0.0125]
+
+(the scenes first: --dx takes every number after it).
 
 With --jobs > 1 the runs go side by side, one thread each (CPU seconds are
 per run either way). Standard library only.
