@@ -48,6 +48,7 @@ pub fn renormalisation_over(
     walls: Walls,
     out: &mut [Renorm],
 ) -> usize {
+    let volume = particles.volumes();
     out.par_iter_mut()
         .enumerate()
         .map(|(i, b)| {
@@ -60,7 +61,7 @@ pub fn renormalisation_over(
                 if walls == Walls::Excluded && particles.kind[j] == Kind::Wall {
                     return;
                 }
-                add_renormalisation_moment(&mut a, particles.mass[j] / particles.rho[j], g, r);
+                add_renormalisation_moment(&mut a, volume[j], g, r);
             });
             invert_renormalisation_moment(a, b)
         })
@@ -129,6 +130,7 @@ pub fn divergence_where(
     at: impl Fn(usize) -> bool + Sync,
     out: &mut [f64],
 ) {
+    let volume = particles.volumes();
     out.par_iter_mut().enumerate().for_each(|(i, d)| {
         *d = 0.0;
         if particles.kind[i] != Kind::Fluid || !at(i) {
@@ -141,7 +143,7 @@ pub fn divergence_where(
             if walls == Walls::Excluded && particles.kind[j] == Kind::Wall {
                 return;
             }
-            let f = particles.mass[j] / particles.rho[j] * g;
+            let f = volume[j] * g;
             let du = [vel[j][0] - ui[0], vel[j][1] - ui[1]];
             m[0] += du[0] * f * r[0];
             m[1] += du[0] * f * r[1];
@@ -161,6 +163,7 @@ pub fn gradient(
     renorm: &[Renorm],
     out: &mut [[f64; 2]],
 ) {
+    let volume = particles.volumes();
     out.par_iter_mut().enumerate().for_each(|(i, g)| {
         *g = [0.0; 2];
         if particles.kind[i] != Kind::Fluid {
@@ -168,7 +171,7 @@ pub fn gradient(
         }
         let mut s = [0.0; 2];
         cells.for_each_neighbour_gradient(i, |j, r, _r2, g| {
-            let f = particles.mass[j] / particles.rho[j] * g;
+            let f = volume[j] * g;
             let d = field[j] - field[i];
             s[0] += d * f * r[0];
             s[1] += d * f * r[1];
@@ -185,6 +188,7 @@ pub fn velocity_gradient(
     renorm: &[Renorm],
     out: &mut [[f64; 4]],
 ) {
+    let volume = particles.volumes();
     out.par_iter_mut().enumerate().for_each(|(i, g)| {
         *g = [0.0; 4];
         if particles.kind[i] != Kind::Fluid {
@@ -193,7 +197,7 @@ pub fn velocity_gradient(
         let mut su = [0.0; 2];
         let mut sv = [0.0; 2];
         cells.for_each_neighbour_gradient(i, |j, r, _r2, g| {
-            let f = particles.mass[j] / particles.rho[j] * g;
+            let f = volume[j] * g;
             let du = vel[j][0] - vel[i][0];
             let dv = vel[j][1] - vel[i][1];
             su[0] += du * f * r[0];

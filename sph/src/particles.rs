@@ -83,6 +83,16 @@ impl Particles {
         self.kind.push(kind);
     }
 
+    /// V_j = m_j/ρ_j of every particle, for a pass over the pairs to read
+    /// instead of dividing once per pair (the same quotient, so the same bits).
+    pub fn volumes(&self) -> Vec<f64> {
+        self.mass
+            .par_iter()
+            .zip(&self.rho)
+            .map(|(m, rho)| m / rho)
+            .collect()
+    }
+
     /// Number of fluid particles.
     pub fn fluid_count(&self) -> usize {
         self.kind.iter().filter(|k| **k == Kind::Fluid).count()
@@ -115,5 +125,31 @@ impl Particles {
             order[id as usize] = i;
         }
         order
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn volumes_are_each_particles_mass_over_density_to_the_bit_and_follow_a_permutation() {
+        let mut p = Particles::default();
+        for k in 0..7 {
+            let rho = 1000.0 + 3.7 * k as f64;
+            let mass = 0.0004 * (1.0 + 0.1 * k as f64);
+            p.push(Kind::Fluid, [k as f64, 0.0], [0.0; 2], rho, mass);
+        }
+        p.permute(&[6, 2, 0, 5, 1, 4, 3]);
+        let volumes = p.volumes();
+        assert_eq!(volumes.len(), p.len());
+        for (j, v) in volumes.iter().enumerate() {
+            assert_eq!(
+                v.to_bits(),
+                (p.mass[j] / p.rho[j]).to_bits(),
+                "particle {j}"
+            );
+        }
+        assert_eq!(p.id[0], 6);
     }
 }

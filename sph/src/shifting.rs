@@ -40,6 +40,7 @@ pub fn renormalisation_and_concentration<K: Kernel>(
 ) -> usize {
     let w_dx = k.w(dx);
     let p = particles;
+    let volume = p.volumes();
     renorm
         .par_iter_mut()
         .zip(grad_c.par_iter_mut())
@@ -56,7 +57,7 @@ pub fn renormalisation_and_concentration<K: Kernel>(
                 i,
                 |_, r2| k.w(r2.sqrt()),
                 |j, r, _r2, g, w| {
-                    let volume = p.mass[j] / p.rho[j];
+                    let volume = volume[j];
                     operators::add_renormalisation_moment(&mut a, volume, g, r);
                     if j == i {
                         return;
