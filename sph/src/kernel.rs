@@ -24,6 +24,8 @@ pub trait Kernel: Copy + Send + Sync {
 #[derive(Debug, Clone, Copy)]
 pub struct CubicSpline {
     h: f64,
+    /// 1/h: q = r/h as a product, not a division per pair.
+    inv_h: f64,
     alpha: f64,
     /// α/h², the scale of F.
     grad_scale: f64,
@@ -35,6 +37,7 @@ impl CubicSpline {
         let alpha = 10.0 / (7.0 * PI * h * h);
         Self {
             h,
+            inv_h: 1.0 / h,
             alpha,
             grad_scale: alpha / (h * h),
         }
@@ -50,7 +53,7 @@ impl Kernel for CubicSpline {
     // the distance, which a branch predictor cannot guess.
     #[inline(always)]
     fn w(&self, r: f64) -> f64 {
-        let q = r / self.h;
+        let q = r * self.inv_h;
         let t = 2.0 - q;
         let inner = self.alpha * (1.0 - 1.5 * q * q + 0.75 * q * q * q);
         let outer = self.alpha * 0.25 * t * t * t;
@@ -59,7 +62,7 @@ impl Kernel for CubicSpline {
     }
     #[inline(always)]
     fn grad_factor(&self, r: f64) -> f64 {
-        let q = r / self.h;
+        let q = r * self.inv_h;
         let c = self.grad_scale;
         let t = 2.0 - q;
         // dW/dr = α/h (−3q + 9/4 q²), divided by r = q h.
@@ -74,6 +77,8 @@ impl Kernel for CubicSpline {
 #[derive(Debug, Clone, Copy)]
 pub struct WendlandC2 {
     h: f64,
+    /// 1/h: q = r/h as a product, not a division per pair.
+    inv_h: f64,
     alpha: f64,
     /// −5α/h², the scale of F.
     grad_scale: f64,
@@ -85,6 +90,7 @@ impl WendlandC2 {
         let alpha = 7.0 / (4.0 * PI * h * h);
         Self {
             h,
+            inv_h: 1.0 / h,
             alpha,
             grad_scale: -5.0 * alpha / (h * h),
         }
@@ -98,7 +104,7 @@ impl Kernel for WendlandC2 {
     }
     #[inline(always)]
     fn w(&self, r: f64) -> f64 {
-        let q = r / self.h;
+        let q = r * self.inv_h;
         if q < 2.0 {
             let t = 1.0 - 0.5 * q;
             self.alpha * t * t * t * t * (2.0 * q + 1.0)
@@ -108,7 +114,7 @@ impl Kernel for WendlandC2 {
     }
     #[inline(always)]
     fn grad_factor(&self, r: f64) -> f64 {
-        let q = r / self.h;
+        let q = r * self.inv_h;
         if q < 2.0 {
             // dW/dr = −5 α q (1 − q/2)³ / h, divided by r = q h.
             let t = 1.0 - 0.5 * q;
