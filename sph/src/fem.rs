@@ -18,6 +18,7 @@ use std::time::{Duration, Instant};
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::solvers::LltError;
+use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::linalg::cholesky::{
     CholeskySymbolicParams, LltRef, SymbolicCholesky, SymmetricOrdering,
     factorize_symbolic_cholesky,
@@ -525,7 +526,14 @@ impl PoissonSolver {
             stiffness.symbolic(),
             Side::Lower,
             SymmetricOrdering::Amd,
-            CholeskySymbolicParams::default(),
+            // The simplicial factor: its back-substitution, the one done every
+            // solve, is 16-29 % faster than the supernodal one's on these
+            // Q8 grids (5.9 -> 4.2 ms at 40 000 particles, 26.6 -> 22.2 at
+            // 160 000), for a slower factorisation, done once a run.
+            CholeskySymbolicParams {
+                supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SIMPLICIAL,
+                ..Default::default()
+            },
         )
         .map_err(FemError::SymbolicFactorization)?;
         let analysed = Instant::now();
