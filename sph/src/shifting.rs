@@ -38,7 +38,8 @@ pub fn renormalisation_and_concentration<K: Kernel>(
     renorm: &mut [Renorm],
     grad_c: &mut [[f64; 2]],
 ) -> usize {
-    let w_dx = k.w(dx);
+    // 1/W(dx): the ratio W_ij/W(dx) as a product, not a division per pair.
+    let inv_w_dx = 1.0 / k.w(dx);
     let p = particles;
     let volume = p.volumes();
     renorm
@@ -62,7 +63,7 @@ pub fn renormalisation_and_concentration<K: Kernel>(
                     if j == i {
                         return;
                     }
-                    let ratio = w / w_dx;
+                    let ratio = w * inv_w_dx;
                     let f = volume * (1.0 + 0.2 * ratio.powi(4)) * g;
                     sum[0] += f * r[0];
                     sum[1] += f * r[1];
@@ -105,10 +106,12 @@ pub fn shift_particles<K: Kernel>(
         if p.kind[i] != Kind::Fluid {
             return;
         }
-        let speed = p.vel[i][0].hypot(p.vel[i][1]);
+        // √(u² + v²), not libm's hypot (a call per particle): neither
+        // overflows at a fluid's speeds and displacements.
+        let speed = (p.vel[i][0] * p.vel[i][0] + p.vel[i][1] * p.vel[i][1]).sqrt();
         let scale = -coefficient * h * speed * dt;
         let mut delta = [scale * grad_c[i][0], scale * grad_c[i][1]];
-        let len = delta[0].hypot(delta[1]);
+        let len = (delta[0] * delta[0] + delta[1] * delta[1]).sqrt();
         if len > cap {
             delta = [delta[0] * cap / len, delta[1] * cap / len];
         }
