@@ -485,10 +485,10 @@ pub struct PoissonSolver {
     grid: Q8Grid,
     /// Consistent mass matrix M, both triangles, so that M s is a gather per
     /// column (M is symmetric).
-    mass: SparseColMat<usize, f64>,
+    mass: SparseColMat<u32, f64>,
     /// ∫Nᵢ dΩ = Σⱼ Mᵢⱼ for every node (negative at Q8 corners).
     node_weights: Vec<f64>,
-    symbolic: SymbolicCholesky<usize>,
+    symbolic: SymbolicCholesky<u32>,
     factor_values: Vec<f64>,
     solve_workspace: MemBuffer,
     factorizations: usize,
@@ -563,7 +563,7 @@ impl PoissonSolver {
 
     /// Numeric Cholesky factorisation of the pinned stiffness matrix.
     /// Sequential, so that the factor does not depend on the thread count.
-    fn factorize(&mut self, stiffness: &SparseColMat<usize, f64>) -> Result<(), FemError> {
+    fn factorize(&mut self, stiffness: &SparseColMat<u32, f64>) -> Result<(), FemError> {
         self.factor_values = vec![0.0; self.symbolic.len_val()];
         let mut workspace = MemBuffer::try_new(
             self.symbolic
@@ -642,7 +642,7 @@ impl PoissonSolver {
             let mass_times_source: f64 = rows
                 .iter()
                 .zip(mass.val_of_col(j))
-                .map(|(&i, m_ij)| m_ij * source[i])
+                .map(|(&i, m_ij)| m_ij * source[i as usize])
                 .sum();
             *b = mean_source * w - mass_times_source + boundary_load.map_or(0.0, |l| l[j]);
         }
@@ -743,7 +743,11 @@ fn assemble(
     element: &[[f64; 8]; 8],
     stored: StoredEntries,
     pinned: Option<usize>,
-) -> Result<SparseColMat<usize, f64>, CreationError> {
+) -> Result<SparseColMat<u32, f64>, CreationError> {
+    // 32-bit indices: half the memory of the factor's row indices (the
+    // largest array of a run); a grid of 2³² nodes is far beyond any run.
+    let index =
+        |n: usize| u32::try_from(n).map_err(|_| CreationError::Generic(FaerError::IndexOverflow));
     let mut triplets = Vec::with_capacity(grid.element_count() * 64);
     for e in 0..grid.element_count() {
         let nodes = grid.element_nodes(e);
@@ -752,7 +756,7 @@ fn assemble(
                 let touches_pin = pinned.is_some_and(|r| (i == r) != (j == r));
                 let in_storage = stored == StoredEntries::Full || i >= j;
                 if in_storage && !touches_pin {
-                    triplets.push(Triplet::new(i, j, value));
+                    triplets.push(Triplet::new(index(i)?, index(j)?, value));
                 }
             }
         }
