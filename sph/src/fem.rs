@@ -483,9 +483,12 @@ pub struct PoissonSolveReport {
 /// one; the constant is then fixed by shifting p to zero mean, ∫p dΩ = 0.
 pub struct PoissonSolver {
     grid: Q8Grid,
-    /// Consistent mass matrix M, both triangles, so that M s is a gather per
-    /// column (M is symmetric).
-    mass: SparseColMat<u32, f64>,
+    /// The element consistent mass matrix, the same for every element of
+    /// the uniform grid: M s is summed element by element, with no global
+    /// M stored (21 entries a node, 190 bytes a particle as a sparse matrix).
+    element_mass: [[f64; NODES_PER_ELEMENT]; NODES_PER_ELEMENT],
+    /// M s of the last solve (work array).
+    mass_times_source: Vec<f64>,
     /// ∫Nᵢ dΩ = Σⱼ Mᵢⱼ for every node (negative at Q8 corners).
     node_weights: Vec<f64>,
     symbolic: SymbolicCholesky<u32>,
@@ -504,16 +507,9 @@ impl PoissonSolver {
     pub fn new(grid: &Q8Grid) -> Result<Self, FemError> {
         let start = Instant::now();
         let h = grid.element_size();
-        let stiffness = assemble(
-            grid,
-            &q8_stiffness(h),
-            StoredEntries::LowerTriangle,
-            Some(Self::PINNED_NODE),
-        )
-        .map_err(|e| FemError::Assembly("stiffness", e))?;
+        let stiffness = assemble(grid, &q8_stiffness(h), Some(Self::PINNED_NODE))
+            .map_err(|e| FemError::Assembly("stiffness", e))?;
         let element_mass = q8_mass(h);
-        let mass = assemble(grid, &element_mass, StoredEntries::Full, None)
-            .map_err(|e| FemError::Assembly("mass", e))?;
         let mut node_weights = vec![0.0; grid.node_count()];
         for e in 0..grid.element_count() {
             for (n, row) in grid.element_nodes(e).iter().zip(&element_mass) {
@@ -540,7 +536,8 @@ impl PoissonSolver {
 
         let mut solver = Self {
             grid: grid.clone(),
-            mass,
+            element_mass,
+            mass_times_source: vec![0.0; grid.node_count()],
             node_weights,
             factor_values: Vec::new(),
             solve_workspace: MemBuffer::try_new(
@@ -635,16 +632,21 @@ impl PoissonSolver {
         let net_flux = boundary_load.map_or(0.0, |b| b.iter().sum::<f64>());
         let mean_source = (weighted_sum(&self.node_weights, source) - net_flux) / area;
 
-        // out = −M (s − s̄) + b; row j of the symmetric M is its column j.
-        let mass = self.mass.as_ref();
+        // out = −M (s − s̄) + b, M s summed element by element.
+        let ms = &mut self.mass_times_source;
+        ms.fill(0.0);
+        for e in 0..self.grid.element_count() {
+            let nodes = self.grid.element_nodes(e);
+            for (row, &a) in self.element_mass.iter().zip(&nodes) {
+                ms[a] += row
+                    .iter()
+                    .zip(&nodes)
+                    .map(|(m, &b)| m * source[b])
+                    .sum::<f64>();
+            }
+        }
         for (j, (b, w)) in out.iter_mut().zip(&self.node_weights).enumerate() {
-            let rows = mass.symbolic().row_idx_of_col_raw(j);
-            let mass_times_source: f64 = rows
-                .iter()
-                .zip(mass.val_of_col(j))
-                .map(|(&i, m_ij)| m_ij * source[i as usize])
-                .sum();
-            *b = mean_source * w - mass_times_source + boundary_load.map_or(0.0, |l| l[j]);
+            *b = mean_source * w - ms[j] + boundary_load.map_or(0.0, |l| l[j]);
         }
         out[Self::PINNED_NODE] = 0.0;
 
@@ -726,22 +728,13 @@ fn weighted_sum(weights: &[f64], field: &[f64]) -> f64 {
     weights.iter().zip(field).map(|(w, f)| w * f).sum()
 }
 
-/// Which entries of a symmetric global matrix are stored.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum StoredEntries {
-    /// Row ≥ column only (all a Cholesky factorisation with `Side::Lower`
-    /// reads).
-    LowerTriangle,
-    /// Both triangles.
-    Full,
-}
-
-/// Global matrix assembled from the uniform element matrix `element`. With
+/// Lower triangle (row ≥ column, all that a Cholesky factorisation with
+/// `Side::Lower` reads) of the global matrix assembled from the uniform
+/// element matrix `element`. With
 /// `pinned = Some(r)`, row and column r keep only their diagonal entry.
 fn assemble(
     grid: &Q8Grid,
     element: &[[f64; 8]; 8],
-    stored: StoredEntries,
     pinned: Option<usize>,
 ) -> Result<SparseColMat<u32, f64>, CreationError> {
     // 32-bit indices: half the memory of the factor's row indices (the
@@ -754,8 +747,7 @@ fn assemble(
         for (row, &i) in element.iter().zip(&nodes) {
             for (&value, &j) in row.iter().zip(&nodes) {
                 let touches_pin = pinned.is_some_and(|r| (i == r) != (j == r));
-                let in_storage = stored == StoredEntries::Full || i >= j;
-                if in_storage && !touches_pin {
+                if i >= j && !touches_pin {
                     triplets.push(Triplet::new(index(i)?, index(j)?, value));
                 }
             }
