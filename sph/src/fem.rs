@@ -8,8 +8,9 @@
 //! centres. It locates points and evaluates a nodal field and its gradient
 //! from the element's shape functions (the grid → particle step).
 //!
-//! [`PoissonSolver`] assembles the Galerkin stiffness K = ∫∇Nₐ·∇N_b dΩ and
-//! consistent mass M = ∫Nₐ N_b dΩ (3 × 3 Gauss, exact on rectangles), factors
+//! [`PoissonSolver`] assembles the Galerkin stiffness K = ∫∇Nₐ·∇N_b dΩ
+//! (3 × 3 Gauss, exact on rectangles; the consistent mass M = ∫Nₐ N_b dΩ is
+//! applied element by element, every element's being the same), factors
 //! K once with faer's sparse Cholesky, and then solves ∇²p = s with
 //! ∂p/∂n = 0 on the whole boundary by back-substitution only: the grid never
 //! moves, so K never changes (the speed argument of the method).
