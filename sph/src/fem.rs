@@ -486,7 +486,8 @@ pub struct PoissonSolver {
     grid: Q8Grid,
     /// The element consistent mass matrix, the same for every element of
     /// the uniform grid: M s is summed element by element, with no global
-    /// M stored (21 entries a node, 190 bytes a particle as a sparse matrix).
+    /// M stored (21 entries at a corner node, 13 at a mid-side one: about
+    /// 140 bytes a particle as a sparse matrix).
     element_mass: [[f64; NODES_PER_ELEMENT]; NODES_PER_ELEMENT],
     /// M s of the last solve (work array).
     mass_times_source: Vec<f64>,
@@ -511,12 +512,14 @@ impl PoissonSolver {
         let stiffness = assemble(grid, &q8_stiffness(h), Some(Self::PINNED_NODE))
             .map_err(|e| FemError::Assembly("stiffness", e))?;
         let element_mass = q8_mass(h);
+        // ∫Nᵢ dΩ = (M 1)ᵢ.
         let mut node_weights = vec![0.0; grid.node_count()];
-        for e in 0..grid.element_count() {
-            for (n, row) in grid.element_nodes(e).iter().zip(&element_mass) {
-                node_weights[*n] += row.iter().sum::<f64>();
-            }
-        }
+        mass_times(
+            grid,
+            &element_mass,
+            &vec![1.0; grid.node_count()],
+            &mut node_weights,
+        );
         let assembled = Instant::now();
 
         let symbolic = factorize_symbolic_cholesky(
@@ -525,8 +528,9 @@ impl PoissonSolver {
             SymmetricOrdering::Amd,
             // The simplicial factor: its back-substitution, the one done every
             // solve, is 16-29 % faster than the supernodal one's on these
-            // Q8 grids (5.9 -> 4.2 ms at 40 000 particles, 26.6 -> 22.2 at
-            // 160 000), for a slower factorisation, done once a run.
+            // Q8 grids (5.9 -> 4.2 ms at 40 000 particles; 26.6 -> 22.2 and
+            // 26.0 -> 19.8 in two runs at 160 000), for a slower
+            // factorisation, done once a run.
             CholeskySymbolicParams {
                 supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SIMPLICIAL,
                 ..Default::default()
@@ -633,19 +637,9 @@ impl PoissonSolver {
         let net_flux = boundary_load.map_or(0.0, |b| b.iter().sum::<f64>());
         let mean_source = (weighted_sum(&self.node_weights, source) - net_flux) / area;
 
-        // out = −M (s − s̄) + b, M s summed element by element.
+        // out = −M (s − s̄) + b.
         let ms = &mut self.mass_times_source;
-        ms.fill(0.0);
-        for e in 0..self.grid.element_count() {
-            let nodes = self.grid.element_nodes(e);
-            for (row, &a) in self.element_mass.iter().zip(&nodes) {
-                ms[a] += row
-                    .iter()
-                    .zip(&nodes)
-                    .map(|(m, &b)| m * source[b])
-                    .sum::<f64>();
-            }
-        }
+        mass_times(&self.grid, &self.element_mass, source, ms);
         for (j, (b, w)) in out.iter_mut().zip(&self.node_weights).enumerate() {
             *b = mean_source * w - ms[j] + boundary_load.map_or(0.0, |l| l[j]);
         }
@@ -729,6 +723,23 @@ fn weighted_sum(weights: &[f64], field: &[f64]) -> f64 {
     weights.iter().zip(field).map(|(w, f)| w * f).sum()
 }
 
+/// out = M s for the global consistent mass matrix M, summed element by
+/// element from the uniform grid's one element matrix (no global M stored).
+fn mass_times(
+    grid: &Q8Grid,
+    element_mass: &[[f64; NODES_PER_ELEMENT]; NODES_PER_ELEMENT],
+    s: &[f64],
+    out: &mut [f64],
+) {
+    out.fill(0.0);
+    for e in 0..grid.element_count() {
+        let nodes = grid.element_nodes(e);
+        for (row, &a) in element_mass.iter().zip(&nodes) {
+            out[a] += row.iter().zip(&nodes).map(|(m, &b)| m * s[b]).sum::<f64>();
+        }
+    }
+}
+
 /// Lower triangle (row ≥ column, all that a Cholesky factorisation with
 /// `Side::Lower` reads) of the global matrix assembled from the uniform
 /// element matrix `element`. With
@@ -739,10 +750,12 @@ fn assemble(
     pinned: Option<usize>,
 ) -> Result<SparseColMat<u32, f64>, CreationError> {
     // 32-bit indices: half the memory of the factor's row indices (the
-    // largest array of a run); a grid of 2³² nodes is far beyond any run.
+    // largest array of a run). faer refuses a matrix or factor with more
+    // than 2³¹ − 1 entries (IndexOverflow, an error of the solver's setup).
     let index =
         |n: usize| u32::try_from(n).map_err(|_| CreationError::Generic(FaerError::IndexOverflow));
-    let mut triplets = Vec::with_capacity(grid.element_count() * 64);
+    // At most the 36 entries of an element's lower triangle.
+    let mut triplets = Vec::with_capacity(grid.element_count() * 36);
     for e in 0..grid.element_count() {
         let nodes = grid.element_nodes(e);
         for (row, &i) in element.iter().zip(&nodes) {

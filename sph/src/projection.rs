@@ -36,8 +36,8 @@ pub struct PressureStats {
     pub solves: u64,
     /// Unknowns of the last solve.
     pub unknowns: usize,
-    /// Nonzeros of the Cholesky factor L (isph-fem): 16 bytes each (value
-    /// and row index), the largest array of the run.
+    /// Nonzeros of the Cholesky factor L (isph-fem): 12 bytes each (value
+    /// and 32-bit row index), the largest array of the run.
     pub factor_nonzeros: usize,
     /// CG iterations summed over the run (isph-sph).
     pub iterations: u64,
