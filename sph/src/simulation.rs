@@ -1114,6 +1114,7 @@ impl Simulation {
     pub fn disorder(&mut self) -> f64 {
         self.sort();
         let p = &self.particles;
+        let volume = p.volumes();
         let c: Vec<f64> = with_kernel!(self.kernel, |k| {
             (0..p.len())
                 .into_par_iter()
@@ -1124,7 +1125,7 @@ impl Simulation {
                         i,
                         |_, r2| k.w(r2.sqrt()),
                         |j, _r, _r2, w| {
-                            sum += p.mass[j] / p.rho[j] * w;
+                            sum += volume[j] * w;
                         },
                     );
                     sum

@@ -109,6 +109,7 @@ pub fn relax_near_bodies<K: Kernel>(
     let mut shift = vec![[0.0; 2]; particles.len()];
     for _ in 0..iterations {
         let (p, c) = (&*particles, &*cells);
+        let volume = p.volumes();
         shift.par_iter_mut().enumerate().for_each(|(i, d)| {
             *d = [0.0; 2];
             if !fluid_in(&moving, p, i) {
@@ -117,7 +118,7 @@ pub fn relax_near_bodies<K: Kernel>(
             let mut g = [0.0; 2];
             c.for_each_neighbour(i, |j, r, r2| {
                 if j != i {
-                    let f = p.mass[j] / p.rho[j] * k.grad_factor(r2.sqrt());
+                    let f = volume[j] * k.grad_factor(r2.sqrt());
                     g[0] += f * r[0];
                     g[1] += f * r[1];
                 }
