@@ -13,6 +13,22 @@ use crate::operators::{self, Renorm};
 use crate::particles::{Kind, Particles};
 use rayon::prelude::*;
 
+/// The largest displacement of one shift, in spacings (also the relaxed
+/// start's per iteration, [`crate::start`]).
+pub(crate) const MAX_SHIFT_OVER_DX: f64 = 0.1;
+
+/// `delta` shortened to length `cap` when longer. √(x² + y²), not libm's
+/// hypot (a call per particle): no displacement here comes near overflow.
+#[inline(always)]
+pub(crate) fn capped(delta: [f64; 2], cap: f64) -> [f64; 2] {
+    let len = (delta[0] * delta[0] + delta[1] * delta[1]).sqrt();
+    if len > cap {
+        [delta[0] * cap / len, delta[1] * cap / len]
+    } else {
+        delta
+    }
+}
+
 /// The parameters of one shifting step.
 #[derive(Debug, Clone, Copy)]
 pub struct Shifting {
@@ -97,7 +113,7 @@ pub fn shift_particles<K: Kernel>(
         coefficient,
         dt,
     } = *step;
-    let cap = 0.1 * dx;
+    let cap = MAX_SHIFT_OVER_DX * dx;
     let h = k.h();
     operators::velocity_gradient(cells, particles, &particles.vel, renorm, grad_u);
     let p = &*particles;
@@ -106,16 +122,10 @@ pub fn shift_particles<K: Kernel>(
         if p.kind[i] != Kind::Fluid {
             return;
         }
-        // √(u² + v²), not libm's hypot (a call per particle): neither
-        // overflows at a fluid's speeds and displacements.
+        // √(u² + v²), not libm's hypot (a call per particle).
         let speed = (p.vel[i][0] * p.vel[i][0] + p.vel[i][1] * p.vel[i][1]).sqrt();
         let scale = -coefficient * h * speed * dt;
-        let mut delta = [scale * grad_c[i][0], scale * grad_c[i][1]];
-        let len = (delta[0] * delta[0] + delta[1] * delta[1]).sqrt();
-        if len > cap {
-            delta = [delta[0] * cap / len, delta[1] * cap / len];
-        }
-        *d = delta;
+        *d = capped([scale * grad_c[i][0], scale * grad_c[i][1]], cap);
     });
     let p = particles;
     let kind = &p.kind;

@@ -16,17 +16,16 @@ use crate::bodies::{BodySet, in_any_box};
 use crate::guard;
 use crate::kernel::Kernel;
 use crate::neighbours::CellList;
+use crate::operators;
 use crate::particles::{Kind, Particles};
 use crate::scene::Geometry;
+use crate::shifting::{MAX_SHIFT_OVER_DX, capped};
 use rayon::prelude::*;
 use serde::Serialize;
 
 /// δr_i = −C h² Σ_j V_j ∇W_ij per iteration, the concentration gradient of
 /// Lind et al. 2012 (eq. 8) without its anti-clumping term.
 const STEP_OVER_H2: f64 = 0.25;
-
-/// The largest move of one iteration, in spacings (as shifting's cap).
-const MAX_STEP_OVER_DX: f64 = 0.1;
 
 /// How far beyond a kernel support round a body's particles the fluid may
 /// move, in spacings; the statistics watch one support further out.
@@ -80,15 +79,12 @@ pub fn relax_near_bodies<K: Kernel>(
     };
     // Σ (1 − ρ/ρ0) and min ρ/ρ0 over the watched fluid, from the pairs
     // listed for the current positions.
-    let density_stats = |cells: &CellList, p: &Particles| -> (f64, f64) {
+    let mut density = vec![0.0; particles.len()];
+    let mut density_stats = |cells: &CellList, p: &Particles| -> (f64, f64) {
+        operators::summation_density(k, cells, p, &mut density);
         let ratios: Vec<f64> = (0..p.len())
-            .into_par_iter()
             .filter(|&i| fluid_in(&watched, p, i))
-            .map(|i| {
-                let mut sum = 0.0;
-                cells.for_each_neighbour(i, |j, _r, r2| sum += p.mass[j] * k.w(r2.sqrt()));
-                sum / rho_lattice
-            })
+            .map(|i| density[i] / rho_lattice)
             .collect();
         // Summed in cell order: the same bits for any thread count.
         let deficit = ratios.iter().map(|r| 1.0 - r).sum();
@@ -104,7 +100,7 @@ pub fn relax_near_bodies<K: Kernel>(
     // after moving them.
     cells.build_pairs(&particles.pos);
     let (deficit_before, min_density_before) = density_stats(cells, particles);
-    let cap = MAX_STEP_OVER_DX * dx;
+    let cap = MAX_SHIFT_OVER_DX * dx;
     let scale = -STEP_OVER_H2 * k.h() * k.h();
     let mut shift = vec![[0.0; 2]; particles.len()];
     for _ in 0..iterations {
@@ -123,12 +119,7 @@ pub fn relax_near_bodies<K: Kernel>(
                     g[1] += f * r[1];
                 }
             });
-            let mut delta = [scale * g[0], scale * g[1]];
-            let len = delta[0].hypot(delta[1]);
-            if len > cap {
-                delta = [delta[0] * cap / len, delta[1] * cap / len];
-            }
-            *d = delta;
+            *d = capped([scale * g[0], scale * g[1]], cap);
         });
         for (x, d) in particles.pos.iter_mut().zip(&shift) {
             x[0] += d[0];
