@@ -24,6 +24,10 @@ use rayon::prelude::*;
 pub struct CellList {
     origin: [f64; 2],
     cell: [f64; 2],
+    /// 1 / cell, for the searches' column bounds (a product where the
+    /// binning divides; the bounds carry [`CellList::slack`] for the
+    /// difference).
+    inv_cell: [f64; 2],
     n: [usize; 2],
     /// Period of each axis (None = not periodic).
     period: [Option<f64>; 2],
@@ -148,6 +152,7 @@ impl CellList {
         Self {
             origin: lo,
             cell,
+            inv_cell: [1.0 / cell[0], 1.0 / cell[1]],
             n,
             period,
             start: vec![0; n[0] * n[1] + 1],
@@ -680,8 +685,13 @@ impl CellList {
         let (base, half, sy) = (band.base, band.half, band.shift_y);
         match self.period[0] {
             None => {
-                let first = self.index(0, x - half).clamp(0, nx - 1) as usize;
-                let last = self.index(0, x + half).clamp(0, nx - 1) as usize;
+                // `half` has the slack, so the columns from a product hold
+                // every particle the binning's quotient put within it.
+                let column = |u: f64| {
+                    (((u - self.origin[0]) * self.inv_cell[0]).floor() as isize).clamp(0, nx - 1)
+                        as usize
+                };
+                let (first, last) = (column(x - half), column(x + half));
                 f(
                     self.start[base + first] as usize,
                     self.start[base + last + 1] as usize,
