@@ -42,8 +42,8 @@ fn run(scene: &str, name: &str, end: f64, overrides: &[&str]) -> (RunOutcome, Pa
     (outcome, out)
 }
 
-/// The largest |U| of the eel up to t = 0.1 at CFL 0.0625, with `overrides`,
-/// and the run's outcome.
+/// The largest |U| of the eel up to t = 0.1 at CFL 0.0625 (or its blow-up),
+/// with `overrides`, and the run's outcome.
 fn start_speed(name: &str, overrides: &[&str]) -> (f64, RunOutcome) {
     let all: Vec<&str> = ["solver.cfl=0.0625"]
         .iter()
@@ -51,7 +51,6 @@ fn start_speed(name: &str, overrides: &[&str]) -> (f64, RunOutcome) {
         .copied()
         .collect();
     let (outcome, out) = swim(name, 0.1, &all);
-    assert_eq!(outcome.summary.status, "ok");
     let motion = columns(&out.join("body_motion.csv"), &["u"]);
     let _ = std::fs::remove_dir_all(&out);
     (
@@ -64,11 +63,17 @@ fn start_speed(name: &str, overrides: &[&str]) -> (f64, RunOutcome) {
 fn the_relaxed_start_keeps_the_free_eel_from_being_kicked_by_the_tank() {
     // Cut half a spacing off the outline, the fluid beside the eel starts up
     // to a fifth below ρ0 and the density term draws the missing fluid in
-    // from the whole tank in the first steps: measured |U| up to 1.00 V by
-    // t = 0.1 (a thrust of 19.9), against 0.048 V with the scene's relaxed start.
+    // from the whole tank in the first steps: measured with the single solve,
+    // |U| up to 1.00 V by t = 0.1 (a thrust of 19.9), against 0.048 V with
+    // the scene's relaxed start; with the scene's 4 body passes, 0.74 V and a
+    // blow-up at step 4 (t = 0.007), against 0.071 V relaxed.
     let (relaxed, outcome) = start_speed("start-relaxed", &[]);
     let (cut, cut_outcome) = start_speed("start-cut", &["initial.body_relaxation=0"]);
-    println!("largest |U| to t = 0.1: relaxed start {relaxed:.3} V, lattice cut {cut:.3} V");
+    println!(
+        "largest |U| to t = 0.1: relaxed start {relaxed:.3} V ({}), lattice cut {cut:.3} V ({})",
+        outcome.summary.status, cut_outcome.summary.status
+    );
+    assert_eq!(outcome.summary.status, "ok");
     assert!(relaxed < 0.15, "{relaxed}");
     assert!(cut > 0.5, "{cut}");
     // What the relaxation reports: the fluid beside the eel brought to ρ0,
@@ -83,6 +88,35 @@ fn the_relaxed_start_keeps_the_free_eel_from_being_kicked_by_the_tank() {
     );
     assert!(start.min_clearance > 0.2, "{start:?}");
     assert!(cut_outcome.summary.start.is_none());
+}
+
+#[test]
+fn the_body_passes_keep_the_fluid_on_the_free_eels_tail_at_l_over_50() {
+    // With the single solve the pressure answers only part of the thin
+    // tail's sideways motion: the fluid on the side the tail leaves does not
+    // follow, a void 1.5–2 dx wide opens over and then under the tail within
+    // the first half period, and the flow into it blows the run up at t ≈
+    // 0.41 (measured at dx = 0.02 in the scene's tank and in this one). The
+    // scene's 4 passes keep the fluid on the tail.
+    let at = |passes: &str| {
+        let (outcome, out) = swim(
+            &format!("tail-{passes}"),
+            0.6,
+            &[
+                "resolution.dx=0.02",
+                &format!("pressure.body_passes={passes}"),
+            ],
+        );
+        let _ = std::fs::remove_dir_all(&out);
+        println!("{passes} passes: {}", outcome.summary.status);
+        outcome.summary
+    };
+    let single = at("0");
+    assert!(single.status.starts_with("blow-up"), "{}", single.status);
+    assert!(single.t_end > 0.3 && single.t_end < 0.5, "{}", single.t_end);
+    let passes = at("4");
+    assert_eq!(passes.status, "ok");
+    assert_eq!(passes.max_penetrations, 0);
 }
 
 #[test]
@@ -260,11 +294,19 @@ fn added_mass_update_keeps_a_light_eel_stable_where_the_explicit_update_blows_up
     // eel, whose kick sets it off sooner, the explicit update blew up at step
     // 13 (t = 0.072). (At the scene's CFL 0.125 this light an eel blew up at
     // t = 0.31 with the added mass too: README, Free swimming, Light bodies.)
-    let light = ["bodies.0.density_ratio=0.03", "solver.cfl=0.25"];
+    // All of this on the single solve: the update's lag of two steps is its
+    // (with the scene's 4 body passes, which answer part of the acceleration
+    // a step sooner, the explicit update blows up at step 10 and the added
+    // mass at t = 0.71, measured).
+    let light = [
+        "bodies.0.density_ratio=0.03",
+        "solver.cfl=0.25",
+        "pressure.body_passes=0",
+    ];
     let (explicit, out) = swim(
         "explicit",
         1.0,
-        &[light[0], light[1], "bodies.0.added_mass=0"],
+        &[light[0], light[1], light[2], "bodies.0.added_mass=0"],
     );
     let _ = std::fs::remove_dir_all(&out);
     println!("explicit: {}", explicit.summary.status);
