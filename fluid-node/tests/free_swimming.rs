@@ -66,7 +66,8 @@ fn the_relaxed_start_keeps_the_free_eel_from_being_kicked_by_the_tank() {
     // from the whole tank in the first steps: measured with the single solve,
     // |U| up to 1.00 V by t = 0.1 (a thrust of 19.9), against 0.048 V with
     // the scene's relaxed start; with the scene's 4 body passes, 0.74 V and a
-    // blow-up at step 4 (t = 0.007), against 0.071 V relaxed.
+    // blow-up at step 4 (t = 0.007), against 0.071 V relaxed, and with its
+    // density term as a time (τ = 0.0144) as well, 0.52 V against 0.068 V.
     let (relaxed, outcome) = start_speed("start-relaxed", &[]);
     let (cut, cut_outcome) = start_speed("start-cut", &["initial.body_relaxation=0"]);
     println!(
@@ -96,8 +97,9 @@ fn the_body_passes_keep_the_fluid_on_the_free_eels_tail_at_l_over_50() {
     // tail's sideways motion: the fluid on the side the tail leaves does not
     // follow, a void 1.5–2 dx wide opens over and then under the tail within
     // the first half period, and the flow into it blows the run up at t ≈
-    // 0.41 (measured at dx = 0.02 in the scene's tank and in this one). The
-    // scene's 4 passes keep the fluid on the tail.
+    // 0.41 (measured at dx = 0.02 in the scene's tank and in this one, with
+    // α = 0.3; t = 0.45 with the scene's τ). The scene's 4 passes keep the
+    // fluid on the tail.
     let at = |passes: &str| {
         let (outcome, out) = swim(
             &format!("tail-{passes}"),
@@ -294,20 +296,25 @@ fn added_mass_update_keeps_a_light_eel_stable_where_the_explicit_update_blows_up
     // eel, whose kick sets it off sooner, the explicit update blew up at step
     // 13 (t = 0.072). (At the scene's CFL 0.125 this light an eel blew up at
     // t = 0.31 with the added mass too: README, Free swimming, Light bodies.)
-    // All of this on the single solve: the update's lag of two steps is its
-    // (with the scene's 4 body passes, which answer part of the acceleration
-    // a step sooner, the explicit update blows up at step 10 and the added
-    // mass at t = 0.71, measured).
+    // All of this on the single solve and the fixed α = 0.3 the scene had
+    // then: the update's lag of two steps is the single solve's (with the
+    // scene's 4 body passes, which answer part of the acceleration a step
+    // sooner, the explicit update blows up at step 10 and the added mass at
+    // t = 0.71; with its τ = 0.0144 on the single solve the added mass runs
+    // to t = 1 but throws the eel to 6.8 V; measured).
     let light = [
         "bodies.0.density_ratio=0.03",
         "solver.cfl=0.25",
         "pressure.body_passes=0",
+        "pressure.density_relaxation_time=0",
+        "pressure.density_relaxation=0.3",
     ];
-    let (explicit, out) = swim(
-        "explicit",
-        1.0,
-        &[light[0], light[1], light[2], "bodies.0.added_mass=0"],
-    );
+    let explicit_case: Vec<&str> = light
+        .iter()
+        .copied()
+        .chain(["bodies.0.added_mass=0"])
+        .collect();
+    let (explicit, out) = swim("explicit", 1.0, &explicit_case);
     let _ = std::fs::remove_dir_all(&out);
     println!("explicit: {}", explicit.summary.status);
     assert!(!explicit.ok);
