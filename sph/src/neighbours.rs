@@ -24,10 +24,10 @@ use rayon::prelude::*;
 pub struct CellList {
     origin: [f64; 2],
     cell: [f64; 2],
-    /// 1 / cell, for the searches' column bounds (a product where the
-    /// binning divides; the bounds carry [`CellList::slack`] for the
-    /// difference).
-    inv_cell: [f64; 2],
+    /// 1 / cell width along x, for the searches' column bounds (a product
+    /// where the binning divides; the bounds carry [`CellList::slack`] for
+    /// the difference).
+    inv_cell_x: f64,
     n: [usize; 2],
     /// Period of each axis (None = not periodic).
     period: [Option<f64>; 2],
@@ -152,7 +152,7 @@ impl CellList {
         Self {
             origin: lo,
             cell,
-            inv_cell: [1.0 / cell[0], 1.0 / cell[1]],
+            inv_cell_x: 1.0 / cell[0],
             n,
             period,
             start: vec![0; n[0] * n[1] + 1],
@@ -688,7 +688,7 @@ impl CellList {
                 // `half` has the slack, so the columns from a product hold
                 // every particle the binning's quotient put within it.
                 let column = |u: f64| {
-                    (((u - self.origin[0]) * self.inv_cell[0]).floor() as isize).clamp(0, nx - 1)
+                    (((u - self.origin[0]) * self.inv_cell_x).floor() as isize).clamp(0, nx - 1)
                         as usize
                 };
                 let (first, last) = (column(x - half), column(x + half));
