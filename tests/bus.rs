@@ -6,7 +6,7 @@
 mod common;
 
 use common::{
-    python_with_zenoh, read_log, spawn_piped, stderr_of, summary, temp_dir, tisph, wait_for_steps,
+    python_with, read_log, spawn_piped, stderr_of, summary, temp_dir, tisph, wait_for_steps,
     wait_within,
 };
 use protocol::zenoh::Wait;
@@ -321,7 +321,9 @@ fn a_replayed_log_reaches_a_recorder_as_a_live_run_under_a_new_run_id() {
 
 #[test]
 fn a_killed_recorder_leaves_a_log_that_recover_makes_readable_to_python() {
-    let python = std::env::var("PYTHON").unwrap_or_else(|_| "python3".to_string());
+    let Some(python) = python_with("mcap") else {
+        return;
+    };
     let dir = temp_dir("kill-recorder");
     let (bus, _) = bus_file(&dir);
     let bus = bus.to_str().unwrap();
@@ -715,7 +717,7 @@ fn test_session(endpoint: &str) -> protocol::zenoh::Session {
 
 #[test]
 fn a_python_controller_drives_the_fluid_node() {
-    let Some(python) = python_with_zenoh() else {
+    let Some(python) = python_with("zenoh, cbor2") else {
         return;
     };
     let dir = temp_dir("python");
@@ -775,7 +777,7 @@ fn a_python_controller_drives_the_fluid_node() {
 
 #[test]
 fn a_python_controller_changes_the_fishs_amplitude_and_the_log_shows_it() {
-    let Some(python) = python_with_zenoh() else {
+    let Some(python) = python_with("zenoh, cbor2") else {
         return;
     };
     let dir = temp_dir("control");
@@ -896,7 +898,7 @@ fn a_python_controller_changes_the_fishs_amplitude_and_the_log_shows_it() {
 
 #[test]
 fn the_python_controller_holds_a_free_swimmers_speed_from_its_body_states() {
-    let Some(python) = python_with_zenoh() else {
+    let Some(python) = python_with("zenoh, cbor2") else {
         return;
     };
     let dir = temp_dir("speed");

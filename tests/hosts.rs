@@ -7,7 +7,7 @@
 mod common;
 
 use common::{
-    python_with_zenoh, read_log, spawn_piped, stderr_of, summary, temp_dir, tisph, wait_for_steps,
+    python_with, read_log, spawn_piped, stderr_of, summary, temp_dir, tisph, wait_for_steps,
     wait_within,
 };
 use std::collections::BTreeMap;
@@ -713,7 +713,7 @@ fn mutual_tls_and_access_control_admit_the_run_and_refuse_the_rest() {
 
 #[test]
 fn a_python_body_node_with_its_certificate_drives_a_fluid_node_through_the_router() {
-    let Some(python) = python_with_zenoh() else {
+    let Some(python) = python_with("zenoh, cbor2") else {
         return;
     };
     if Command::new("openssl").arg("version").output().is_err() {

@@ -138,19 +138,17 @@ pub fn node_args(
     [recorder, body, fluid]
 }
 
-/// `$PYTHON` (default `python3`) if it imports zenoh and cbor2; None, with the
-/// reason printed, if not.
-pub fn python_with_zenoh() -> Option<String> {
+/// `$PYTHON` (default `python3`) if it imports `modules` (a Python import
+/// list, "zenoh, cbor2"); None, with the reason printed, if not.
+pub fn python_with(modules: &str) -> Option<String> {
     let python = std::env::var("PYTHON").unwrap_or_else(|_| "python3".to_string());
     let probe = Command::new(&python)
-        .args(["-c", "import zenoh, cbor2"])
+        .args(["-c", &format!("import {modules}")])
         .output();
     if probe.is_ok_and(|o| o.status.success()) {
         Some(python)
     } else {
-        eprintln!(
-            "skipped: {python} cannot import zenoh and cbor2 (pip install -r requirements-ci.txt)"
-        );
+        eprintln!("skipped: {python} cannot import {modules} (pip install -r requirements-ci.txt)");
         None
     }
 }
