@@ -15,17 +15,17 @@
 //!
 //! The update of step n (forces at t_{n−1}, states wanted at t_n = t_{n−1} + Δt):
 //!
-//! (M + m_a) (U_n − U_{n−1}) / Δt = F + m_a ΔU_{n−k} / Δt_{n−1},   X_n = X_{n−1} + Δt (U_{n−1} + U_n) / 2,
-//! ((I_n + J_a) ω_n + L_n − H_{n−1} − J_a ω_{n−1}) / Δt = τ + J_a Δω_{n−k} / Δt_{n−1},   θ_n = θ_{n−1} + Δt (ω_{n−1} + ω_n) / 2,
+//! (M + m_a) (U_n − U_{n−1}) / Δt = F + m_a ΔU_{n−1} / Δt_{n−1},   X_n = X_{n−1} + Δt (U_{n−1} + U_n) / 2,
+//! ((I_n + J_a) ω_n + L_n − H_{n−1} − J_a ω_{n−1}) / Δt = τ + J_a Δω_{n−1} / Δt_{n−1},   θ_n = θ_{n−1} + Δt (ω_{n−1} + ω_n) / 2,
 //!
-//! with ΔU_{n−k}, Δω_{n−k} the velocity changes of the update k steps back and
+//! with ΔU_{n−1}, Δω_{n−1} the velocity changes of the last update and
 //! Δt_{n−1} = t_{n−1} − t_{n−2} the fluid's last step. The fluid's force holds
 //! the reaction −m ΔU / Δt_{n−1} of the fluid it had to set moving in its last
-//! step (the added mass m), late: it answers the velocity change of the update
-//! k = 1 step back when the fluid takes the new body state before it computes
-//! the force (wcsph), k = 2 when it takes it at the end of its step (the
-//! projection schemes, [`FluidAround::force_lag`]). The explicit update m_a = 0
-//! then multiplies the velocity change by −m_true/M every k steps (at a
+//! step (the added mass m), one update late: every scheme takes the new body
+//! state before it computes the force it sends with the next request (wcsph
+//! before its rates, the projection schemes in their predictor, so that the
+//! pressure answers the body's motion of the same step). The explicit update
+//! m_a = 0 then multiplies the velocity change by −m_true/M every step (at a
 //! constant Δt) and diverges once the added mass exceeds the body's. An
 //! estimate m_a on the left and the lagged term on the right cancel it: the
 //! factor becomes (m_a − m_true)/(M + m_a), stable while m_true < M + 2 m_a,
@@ -39,7 +39,6 @@
 //! density ratio ρ_b/ρ), so M/ρ = (ρ_b/ρ) Σ V.
 
 use protocol::bodies::{FreeSwimming, Freedoms};
-use protocol::config::Scheme;
 use protocol::state::BodyState;
 use protocol::wire::{BodyForce, RigidMotion};
 use std::f64::consts::PI;
@@ -110,30 +109,14 @@ pub struct FluidAround {
     /// Body force per unit mass g (the body's weight is M g; its buoyancy
     /// comes with the fluid's pressure).
     pub body_force: [f64; 2],
-    /// Which update's acceleration the fluid's force answers.
-    pub force_lag: ForceLag,
-}
-
-/// k: the fluid's force sent with step n answers the body's acceleration of
-/// the update k steps before step n (module docs).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ForceLag {
-    /// k = 1: the fluid takes the new body state before it computes its force (wcsph).
-    One,
-    /// k = 2: the fluid takes it at the end of its step (the projection schemes).
-    Two,
 }
 
 impl FluidAround {
-    /// The fluid of a scene: its density and body force, and the force lag of its scheme.
+    /// The fluid of a scene: its density and body force.
     pub fn of(config: &protocol::config::SceneConfig) -> Self {
         Self {
             density: config.fluid.density,
             body_force: config.fluid.body_force,
-            force_lag: match config.solver.scheme {
-                Scheme::Wcsph => ForceLag::One,
-                Scheme::IsphSph | Scheme::IsphFem => ForceLag::Two,
-            },
         }
     }
 }
@@ -178,8 +161,8 @@ pub(crate) struct FreeBody {
     rigid: RigidMotion,
     /// H/ρ, the angular momentum about the centre of mass.
     angular_momentum: f64,
-    /// ΔU_x, ΔU_y and Δω of the last two updates, the last first.
-    increments: [[f64; 3]; 2],
+    /// ΔU_x, ΔU_y and Δω of the last update.
+    increment: [f64; 3],
     /// Δt of the last update (0 before the first).
     last_dt: f64,
     /// The deformation's moments at `time`.
@@ -214,7 +197,7 @@ impl FreeBody {
                 ..RigidMotion::default()
             },
             angular_momentum: config.density_ratio * moments.spin,
-            increments: [[0.0; 3]; 2],
+            increment: [0.0; 3],
             last_dt: 0.0,
             moments,
         }
@@ -355,12 +338,8 @@ impl FreeBody {
             [(along - across) * s * c, along * s * s + across * c * c],
         ];
         // The velocity change the fluid's force answers, over the fluid's last step.
-        let change = match fluid.force_lag {
-            ForceLag::One => self.increments[0],
-            ForceLag::Two => self.increments[1],
-        };
         let lagged = if self.last_dt > 0.0 {
-            change.map(|d| d / self.last_dt)
+            self.increment.map(|d| d / self.last_dt)
         } else {
             [0.0; 3]
         };
@@ -410,13 +389,10 @@ impl FreeBody {
             angular_velocity: omega,
         };
         self.angular_momentum = momentum;
-        self.increments = [
-            [
-                u[0] - rigid.velocity[0],
-                u[1] - rigid.velocity[1],
-                omega - rigid.angular_velocity,
-            ],
-            self.increments[0],
+        self.increment = [
+            u[0] - rigid.velocity[0],
+            u[1] - rigid.velocity[1],
+            omega - rigid.angular_velocity,
         ];
         self.last_dt = dt;
         self.time = to;

@@ -45,7 +45,7 @@ mod section;
 pub use body::Body;
 pub use control::{CommandCounts, CommandRejection, Controls};
 pub use error::BodyError;
-pub use free::{FluidAround, ForceLag};
+pub use free::FluidAround;
 pub use midline::{CARLING_SET, Midline, MidlinePoint};
 pub use naca::{NacaCoefficients, NacaThickness};
 pub use protocol::data::DataError;

@@ -3,7 +3,7 @@
 //! force acts, and the added-mass update keeps a light body stable against a
 //! model fluid where the plain explicit update diverges.
 
-use body_node::{Body, BodyState, FluidAround, ForceLag, SceneBodies};
+use body_node::{Body, BodyState, FluidAround, SceneBodies};
 use protocol::bodies::{
     BodyConfig, Envelope, FreeSwimming, Freedoms, Motion, Shape, TrailingEdge, Undulation,
 };
@@ -25,7 +25,6 @@ const SURGE: Freedoms = Freedoms {
 const WATER: FluidAround = FluidAround {
     density: 1000.0,
     body_force: [0.0, 0.0],
-    force_lag: ForceLag::One,
 };
 
 /// A NACA0012 eel of length 1 on the Carling envelope, no ramp (so that it
@@ -206,37 +205,28 @@ fn undulating_body_without_force_keeps_its_momentum_and_angular_momentum() {
 
 /// Runs a body free in surge against a model fluid whose force sent with step
 /// n is a thrust minus the added mass m times the velocity change of the
-/// update `lag` steps back over the fluid's last step (its late reaction),
-/// with steps of alternating length; returns the velocities and step lengths.
+/// last update over the fluid's last step (its late reaction), with steps of
+/// alternating length; returns the velocities and step lengths.
 fn against_model_fluid(
     density_ratio: f64,
     added_mass: f64,
-    lag: ForceLag,
     m: f64,
     thrust: f64,
 ) -> (Vec<f64>, Vec<f64>) {
     let mut body = Body::new(&eel(SURGE, density_ratio, added_mass), 0.02).unwrap();
-    let fluid = FluidAround {
-        force_lag: lag,
-        ..WATER
-    };
-    let k = match lag {
-        ForceLag::One => 1,
-        ForceLag::Two => 2,
-    };
     let mut t = 0.0;
-    let (mut velocities, mut steps) = (vec![0.0; 3], vec![1.0; 3]);
+    let (mut velocities, mut steps) = (vec![0.0; 2], vec![1.0; 2]);
     for n in 0..100 {
         let dt = if n % 2 == 0 { 0.01 } else { 0.007 };
         let j = velocities.len();
-        let reaction = m * (velocities[j - k] - velocities[j - k - 1]) / steps[j - 1];
+        let reaction = m * (velocities[j - 1] - velocities[j - 2]) / steps[j - 1];
         let f = force(WATER.density * (thrust - reaction), 0.0, 0.0);
-        body.advance(&f, &fluid, t, t + dt).unwrap();
+        body.advance(&f, &WATER, t, t + dt).unwrap();
         t += dt;
         velocities.push(body.state(t).rigid.unwrap().velocity[0]);
         steps.push(dt);
     }
-    (velocities.split_off(2), steps.split_off(2))
+    (velocities.split_off(1), steps.split_off(1))
 }
 
 #[test]
@@ -252,24 +242,19 @@ fn added_mass_update_keeps_a_light_body_stable_where_the_explicit_one_diverges()
     let thrust = 0.01;
     println!("M/ρ = {mass:.5}, m_a/ρ = {m:.5}, m_a/M = {:.2}", m / mass);
     assert!(m / mass > 1.0);
-    for lag in [ForceLag::One, ForceLag::Two] {
-        // Explicit: every `lag` steps multiply the velocity change by about −m_a/M.
-        let (explicit, _) = against_model_fluid(density_ratio, 0.0, lag, m, thrust);
-        let last = explicit.last().unwrap().abs();
-        println!("{lag:?}: explicit after 100 steps |U| = {last:.3e}");
-        assert!(last > 1e4, "{lag:?}: {last}");
-        // With the added mass on the left: the physical (M + m_a) dU/dt = T (to
-        // 1e-3: the body's estimate uses its sampled largest half-thickness).
-        let (treated, steps) = against_model_fluid(density_ratio, 1.0, lag, m, thrust);
-        let mut time = 0.0;
-        for (n, (u, dt)) in treated.iter().zip(&steps).enumerate().skip(1) {
-            time += dt;
-            let exact = thrust * time / (mass + m);
-            assert!(
-                (u - exact).abs() < 1e-3 * exact,
-                "{lag:?}, step {n}: {u} vs {exact}"
-            );
-        }
+    // Explicit: every step multiplies the velocity change by about −m_a/M.
+    let (explicit, _) = against_model_fluid(density_ratio, 0.0, m, thrust);
+    let last = explicit.last().unwrap().abs();
+    println!("explicit after 100 steps |U| = {last:.3e}");
+    assert!(last > 1e4, "{last}");
+    // With the added mass on the left: the physical (M + m_a) dU/dt = T (to
+    // 1e-3: the body's estimate uses its sampled largest half-thickness).
+    let (treated, steps) = against_model_fluid(density_ratio, 1.0, m, thrust);
+    let mut time = 0.0;
+    for (n, (u, dt)) in treated.iter().zip(&steps).enumerate().skip(1) {
+        time += dt;
+        let exact = thrust * time / (mass + m);
+        assert!((u - exact).abs() < 1e-3 * exact, "step {n}: {u} vs {exact}");
     }
 }
 

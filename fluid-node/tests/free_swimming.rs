@@ -96,12 +96,16 @@ fn the_body_passes_keep_the_fluid_on_the_free_eels_tail_at_l_over_50() {
     // With the single solve the pressure answers only part of the thin
     // tail's sideways motion: the fluid on the side the tail leaves does not
     // follow, a void 1.5–2 dx wide opens over and then under the tail within
-    // the first half period, and the flow into it blows the run up at t ≈
-    // 0.41 (measured at dx = 0.02 in the scene's tank and in this one, with
-    // α = 0.3; t = 0.45 with the scene's τ). The scene's 4 passes keep the
-    // fluid on the tail.
+    // the first half period, and the flow into it blows the run up (at
+    // dx = 0.02 in the scene's tank: t = 0.43, step 100). The scene's 4
+    // passes keep the fluid on the tail. The scene's own 10 × 2 tank, not
+    // the 5 × 2 one of `swim`: there the single solve ran to t = 3 once the
+    // surge update took the fluid's force as the answer to its last update
+    // (before, when it took it for the one before, it blew up at t = 0.41
+    // in both tanks).
     let at = |passes: &str| {
-        let (outcome, out) = swim(
+        let (outcome, out) = run(
+            "fish_free_swim",
             &format!("tail-{passes}"),
             0.6,
             &[
@@ -289,26 +293,14 @@ fn a_prescribed_fish_is_judged_by_its_own_forces_and_its_kinematics_tail() {
 #[test]
 fn added_mass_update_keeps_a_light_eel_stable_where_the_explicit_update_blows_up() {
     // ρ_b/ρ = 0.03: the eel's mass is a quarter of the ellipse's surge added
-    // mass ρ π b² (b = 0.06). Measured at this dx and CFL 0.25 on the
-    // scene's relaxed start: the plain explicit update blows up at step 30
-    // (t = 0.57); with the added mass the eel reaches t = 1 with |U| ≤ 0.63 V
-    // (and blows up at t = 1.95). On the start cut half a spacing off the
-    // eel, whose kick sets it off sooner, the explicit update blew up at step
-    // 13 (t = 0.072). (At the scene's CFL 0.125 this light an eel blew up at
-    // t = 0.31 with the added mass too: README, Free swimming, Light bodies.)
-    // All of this on the single solve and the fixed α = 0.3 the scene had
-    // then: the update's lag of two steps is the single solve's (with the
-    // scene's 4 body passes, which answer part of the acceleration a step
-    // sooner, the explicit update blows up at step 10 and the added mass at
-    // t = 0.71; with its τ = 0.0144 on the single solve the added mass runs
-    // to t = 1 but throws the eel to 6.8 V; measured).
-    let light = [
-        "bodies.0.density_ratio=0.03",
-        "solver.cfl=0.25",
-        "pressure.body_passes=0",
-        "pressure.density_relaxation_time=0",
-        "pressure.density_relaxation=0.3",
-    ];
+    // mass ρ π b² (b = 0.06). Measured at this dx on the scene's settings (4
+    // body passes, τ, CFL 0.125): the plain explicit update blows up at step
+    // 10 (t = 0.036); with the added mass the eel reaches t = 2 with
+    // |U| ≤ 0.97 V. The update takes the fluid's force as the answer to its
+    // last velocity change: with the two-step lag it assumed before (the
+    // fluid took the body state at the end of its step then) this eel blew
+    // up at t = 0.17, and at t = 0.55 at CFL 0.25.
+    let light = ["bodies.0.density_ratio=0.03"];
     let explicit_case: Vec<&str> = light
         .iter()
         .copied()
