@@ -8,7 +8,11 @@ about 15 steps (its cost grows as dx^-3 to t = 1). Writes
 docs/refinement.csv (the rows of the scenes not named on the command line
 stay as they were) and prints the table.
 
-    cargo build --release && python3 docs/refinement.py [--reuse] [scene ...]
+    cargo build --release && python3 docs/refinement.py [--reuse] [--schemes isph-fem,wcsph] \
+        [--tisph PATH] [scene ...]
+
+(--schemes: only these schemes' rows are run; the others stay as they were.
+--tisph: the binary, target/release/tisph by default.)
 
 Standard library only (tomllib: Python >= 3.11).
 """
@@ -51,13 +55,27 @@ def step_estimate(config, scheme, dx):
 
 
 def main():
-    reuse = "--reuse" in sys.argv
-    scenes = [a for a in sys.argv[1:] if not a.startswith("--")] or SCENES
+    argv = sys.argv[1:]
+    reuse = "--reuse" in argv
+    schemes = SCHEMES
+    if "--schemes" in argv:
+        at = argv.index("--schemes")
+        schemes = argv[at + 1].split(",")
+        unknown = [s for s in schemes if s not in SCHEMES]
+        if unknown:
+            sys.exit(f"--schemes: unknown scheme(s) {unknown}; known: {SCHEMES}")
+        del argv[at:at + 2]
+    tisph = TISPH
+    if "--tisph" in argv:
+        at = argv.index("--tisph")
+        tisph = Path(argv[at + 1])
+        del argv[at:at + 2]
+    scenes = [a for a in argv if not a.startswith("--")] or SCENES
     rows = []
     for scene in scenes:
         config = tomllib.loads((ROOT / "configs" / f"{scene}.toml").read_text())
         dx0 = config["resolution"]["dx"]
-        for scheme in SCHEMES:
+        for scheme in schemes:
             factors = FACTORS.get(scene, (1, 2, 4))
             for factor in factors:
                 dx = dx0 / factor
@@ -68,7 +86,7 @@ def main():
                 out = OUT / label
                 summary = out / "summary.json"
                 if not (reuse and summary.exists()):
-                    command = [str(TISPH), "run", scene, "--standalone", "--quiet",
+                    command = [str(tisph), "run", scene, "--standalone", "--quiet",
                                "--out", str(out), "--set", f"solver.scheme={scheme}",
                                "--set", f"resolution.dx={dx!r}", "--set", f"time.end={end!r}",
                                "--set", "output.png=false"]
@@ -87,12 +105,16 @@ def main():
     target = ROOT / "docs" / "refinement.csv"
     keys = ["scene", "scheme", "dx", "t_end", "particles", "steps", "t_reached",
             "max_penetrations", "cpu_s", "status"]
-    # The rows of the scenes not run this time stay as they were.
+    # The rows of the scenes and schemes not run this time stay as they were.
     if target.exists():
         with open(target, newline="") as f:
-            kept = [r for r in csv.DictReader(f) if r["scene"] not in scenes]
+            kept = [r for r in csv.DictReader(f)
+                    if r["scene"] not in scenes or r["scheme"] not in schemes]
         order = {name: i for i, name in enumerate(SCENES)}
-        rows = sorted(kept + rows, key=lambda r: order.get(r["scene"], len(order)))
+        rank = {name: i for i, name in enumerate(SCHEMES)}
+        rows = sorted(kept + rows, key=lambda r: (order.get(r["scene"], len(order)),
+                                                  rank.get(r["scheme"], len(rank)),
+                                                  -float(r["dx"])))
     with open(target, "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=keys, extrasaction="ignore")
         writer.writeheader()

@@ -5,13 +5,16 @@ fish alone, at the same gait, resolution and settings.
 For every scene named, runs the scene and, for each of its fish, a solo
 scene made from the same file with that fish's [[bodies]] table alone (same
 tank, same place, same gait), all with the same --set overrides, one after
-the other (`tisph run FILE --standalone --quiet`). From each run's
+the other (`tisph run FILE --standalone --quiet`, the scene's own settings:
+isph-fem with its body passes). From each run's
 `summary.json` `swimming` (the whole periods after the first two) and
 `swimming_periods.csv` (the standard error over those periods) it writes
 `schooling.csv` and the chart `schooling.png`.
 
     python3 docs/schooling.py --tisph target/release/tisph --out out/schooling \
-        --dx 0.04 --end 6 fish_pair fish_four_aligned fish_four_staggered
+        --dx 0.02 --end 6 [--reuse] [--set KEY=VALUE ...] fish_pair fish_four_aligned fish_four_staggered
+
+(--reuse takes a run whose summary.json is already in its directory.)
 
 `--free-pair` instead runs a tandem of two identical fish free in surge
 (the leader's gait is the first fish of fish_four_staggered) and the same
@@ -29,19 +32,6 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
 
-# The projection's settings for undulating fish: isph-fem with the wall
-# flux, shifting A = 6 and the density term at α = 0.5. With fish_single's
-# α = 0.3, at dx = 0.04 to t = 6, 4 of the 13 runs blew up between t = 1.3
-# and 4.4 (with one body pass, 4 others, t = 1.1–5.2; measured); α = 0.5
-# is the cheapest setting that carried the two quickest failures to t = 2.5.
-PROJECTION = [
-    "solver.scheme=isph-fem",
-    "pressure.wall_flux=true",
-    "pressure.density_relaxation=0.5",
-    "solver.shifting_coefficient=6",
-]
-
-
 def split_bodies(text):
     """The scene file's text before the first [[bodies]] and each [[bodies]] table."""
     parts = re.split(r"(?m)^\[\[bodies\]\]\s*$", text)
@@ -56,14 +46,20 @@ def rename_scene(head, scene):
     return re.sub(r'(?m)^scene\s*=\s*"[^"]*"', f'scene = "{scene}"', head, count=1)
 
 
-def run(tisph, config, out, sets):
-    """Runs one scene; returns its summary (the run's failure is reported, not raised)."""
+def run(tisph, config, out, sets, reuse=False):
+    """Runs one scene (or, with `reuse`, takes the summary already in `out`);
+    returns its summary (the run's failure is reported, not raised)."""
+    summary = out / "summary.json"
+    if reuse and summary.exists():
+        s = json.loads(summary.read_text())
+        print(f"{out}: reused, {s['status']}, {s['steps']} steps", flush=True)
+        return s
+    summary.unlink(missing_ok=True)
     command = [str(tisph), "run", str(config), "--standalone", "--quiet", "--out", str(out)]
     for s in sets:
         command += ["--set", s]
     print(" ".join(command), flush=True)
     done = subprocess.run(command, capture_output=True, text=True)
-    summary = out / "summary.json"
     if not summary.exists():
         sys.exit(f"{config}: no summary.json\n{done.stderr}")
     s = json.loads(summary.read_text())
@@ -111,14 +107,14 @@ def schooling(args, sets):
         text = (REPO / "configs" / f"{scene}.toml").read_text()
         head, tables = split_bodies(text)
         out = args.out / scene
-        school = run(args.tisph, REPO / "configs" / f"{scene}.toml", out / "school", sets)
+        school = run(args.tisph, REPO / "configs" / f"{scene}.toml", out / "school", sets, args.reuse)
         for table in tables:
             name = body_name(table)
             solo_scene = f"{scene}_solo_{name}"
             solo_file = out / f"{solo_scene}.toml"
             solo_file.parent.mkdir(parents=True, exist_ok=True)
             solo_file.write_text(rename_scene(head, solo_scene) + table)
-            solo = run(args.tisph, solo_file, out / f"solo_{name}", sets)
+            solo = run(args.tisph, solo_file, out / f"solo_{name}", sets, args.reuse)
             a = fish_stats(school, out / "school", name)
             b = fish_stats(solo, out / f"solo_{name}", name)
             gait = {k: re.search(rf"(?m)^{k}\s*=\s*([^\s#]+)", table).group(1)
@@ -203,7 +199,7 @@ def free_pair(args, sets):
     alone.write_text(rename_scene(head, "free_alone") + fish("alone", x0))
     results = {}
     for config, name in [(pair, "pair"), (alone, "alone")]:
-        results[name] = run(args.tisph, config, out / name, sets)
+        results[name] = run(args.tisph, config, out / name, sets, args.reuse)
     rows = []
     for name, body in [("pair", "leader"), ("pair", "follower"), ("alone", "alone")]:
         for r in period_rows(out / name, body, first=0):
@@ -225,9 +221,9 @@ def main():
     p.add_argument("scenes", nargs="*", default=["fish_pair", "fish_four_aligned", "fish_four_staggered"])
     p.add_argument("--tisph", type=Path, default=REPO / "target" / "release" / "tisph")
     p.add_argument("--out", type=Path, default=REPO / "out" / "schooling")
-    p.add_argument("--dx", type=float, default=0.04)
+    p.add_argument("--dx", type=float, default=0.02)
     p.add_argument("--end", type=float, default=6.0)
-    p.add_argument("--wcsph", action="store_true", help="keep the scenes' own scheme instead of the projection's settings")
+    p.add_argument("--reuse", action="store_true", help="take a run whose summary.json is already in its directory")
     p.add_argument("--set", action="append", default=[], help="more overrides for every run")
     p.add_argument("--free-pair", action="store_true")
     p.add_argument("--tank", type=float, nargs=2, default=[12.0, 3.0])
@@ -235,7 +231,6 @@ def main():
     p.add_argument("--gap", type=float, default=0.5, help="leader's tail to follower's head, in L")
     args = p.parse_args()
     sets = [f"resolution.dx={args.dx}", f"time.end={args.end}", "output.frames=0"]
-    sets += [] if args.wcsph else PROJECTION
     sets += args.set
     args.out.mkdir(parents=True, exist_ok=True)
     if args.free_pair:

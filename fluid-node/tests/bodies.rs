@@ -85,6 +85,25 @@ fn the_leech_starts_on_isph_fem_at_half_its_default_spacing() {
 }
 
 #[test]
+fn the_fish_pair_keeps_the_fluid_on_its_tails_on_the_projection_at_its_default_spacing() {
+    // The scene's defaults: isph-fem with 4 sequential body passes at CFL
+    // 0.125. At CFL 0.25 the pair blows up at step 42 (t = 0.375) at fish_a's
+    // tail, and on the former isph-fem settings (single solve, shifting
+    // A = 2, no wall flux) at t = 0.56 (dx = 0.02, measured); on these it
+    // runs 10 periods.
+    let sim = runs_ten_steps_at("fish_pair", "0.02", "0.65");
+    let cfg = &sim.config;
+    assert_eq!(cfg.solver.scheme, protocol::config::Scheme::IsphFem);
+    assert!(cfg.pressure.body_passes > 0);
+    for f in &sim.body_forces {
+        assert!(
+            f.fx.is_finite() && f.fy.is_finite() && f.power.is_finite(),
+            "{f:?}"
+        );
+    }
+}
+
+#[test]
 fn translating_cylinder_feels_drag_opposite_to_its_motion() {
     let (mut sim, bodies) = scene(
         "moving_cylinder_re1000",
