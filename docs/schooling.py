@@ -14,7 +14,8 @@ isph-fem with its body passes). From each run's
     python3 docs/schooling.py --tisph target/release/tisph --out out/schooling \
         --dx 0.02 --end 6 [--reuse] [--set KEY=VALUE ...] fish_pair fish_four_aligned fish_four_staggered
 
-(--reuse takes a run whose summary.json is already in its directory.)
+(--reuse takes a run whose summary.json is already in its directory. The
+chart needs matplotlib: pip install -r docs/requirements.txt.)
 
 `--free-pair` instead runs a tandem of two identical fish free in surge
 (the leader's gait is the first fish of fish_four_staggered) and the same
