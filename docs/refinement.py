@@ -16,6 +16,7 @@ stay as they were) and prints the table.
 
 Standard library only (tomllib: Python >= 3.11).
 """
+import argparse
 import csv
 import json
 import subprocess
@@ -54,23 +55,23 @@ def step_estimate(config, scheme, dx):
     return solver["cfl"] * h / speed
 
 
+def scheme_list(text):
+    """--schemes: a comma-separated list of known schemes."""
+    schemes = text.split(",")
+    unknown = [s for s in schemes if s not in SCHEMES]
+    if unknown:
+        raise argparse.ArgumentTypeError(f"unknown scheme(s) {unknown}; known: {SCHEMES}")
+    return schemes
+
+
 def main():
-    argv = sys.argv[1:]
-    reuse = "--reuse" in argv
-    schemes = SCHEMES
-    if "--schemes" in argv:
-        at = argv.index("--schemes")
-        schemes = argv[at + 1].split(",")
-        unknown = [s for s in schemes if s not in SCHEMES]
-        if unknown:
-            sys.exit(f"--schemes: unknown scheme(s) {unknown}; known: {SCHEMES}")
-        del argv[at:at + 2]
-    tisph = TISPH
-    if "--tisph" in argv:
-        at = argv.index("--tisph")
-        tisph = Path(argv[at + 1])
-        del argv[at:at + 2]
-    scenes = [a for a in argv if not a.startswith("--")] or SCENES
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("scenes", nargs="*", default=SCENES)
+    p.add_argument("--reuse", action="store_true", help="take a run whose summary.json is already in its directory")
+    p.add_argument("--schemes", type=scheme_list, default=SCHEMES)
+    p.add_argument("--tisph", type=Path, default=TISPH)
+    args = p.parse_args()
+    scenes, schemes, reuse, tisph = args.scenes, args.schemes, args.reuse, args.tisph
     rows = []
     for scene in scenes:
         config = tomllib.loads((ROOT / "configs" / f"{scene}.toml").read_text())
