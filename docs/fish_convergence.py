@@ -19,14 +19,12 @@ per run either way). Standard library only.
 
 import argparse
 import csv
-import json
-import os
-import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from free_swim_convergence import richardson
+from scene_runs import run_scene
 
 REPO = Path(__file__).resolve().parent.parent
 SCENES = ["fish_single", "leech_single", "fish_pair", "fish_four_aligned", "fish_four_staggered"]
@@ -34,23 +32,8 @@ SCENES = ["fish_single", "leech_single", "fish_pair", "fish_four_aligned", "fish
 
 def run(tisph, out, scene, dx, end, sets, reuse, threads):
     """One run into `out`; its summary (None if the run left none)."""
-    summary = out / "summary.json"
-    if not (reuse and summary.exists()):
-        # A summary of an earlier run must not stand in for this one.
-        summary.unlink(missing_ok=True)
-        command = [str(tisph), "run", scene, "--standalone", "--quiet", "--out", str(out)]
-        for s in [f"resolution.dx={dx}", f"time.end={end}", "output.frames=0", "output.png=false"] + sets:
-            command += ["--set", s]
-        print(" ".join(command[1:]), file=sys.stderr, flush=True)
-        env = dict(os.environ)
-        if threads:
-            env["RAYON_NUM_THREADS"] = str(threads)
-        done = subprocess.run(command, capture_output=True, text=True, env=env)
-        if done.returncode != 0:
-            # A blow-up still writes its summary; anything else is shown here.
-            print(f"{scene} dx {dx:g}: exit {done.returncode}: {done.stderr.strip()[-400:]}",
-                  file=sys.stderr, flush=True)
-    return json.loads(summary.read_text()) if summary.exists() else None
+    overrides = [f"resolution.dx={dx}", f"time.end={end}", "output.frames=0", "output.png=false"]
+    return run_scene(tisph, scene, out, overrides + sets, reuse, threads)
 
 
 def relative(a, b):

@@ -10,10 +10,10 @@ settings compared, then writes docs/forces_study.csv and prints the tables.
 minutes). Standard library only.
 """
 import csv
-import json
-import subprocess
 import sys
 from pathlib import Path
+
+from scene_runs import run_scene
 
 ROOT = Path(__file__).resolve().parent.parent
 TISPH = ROOT / "target" / "release" / "tisph"
@@ -161,15 +161,7 @@ CASES = [
 
 
 def run(label, scene, sets, reuse):
-    out = OUT / label
-    summary = out / "summary.json"
-    if not (reuse and summary.exists()):
-        command = [str(TISPH), "run", scene, "--standalone", "--quiet", "--out", str(out)]
-        for s in sets:
-            command += ["--set", s]
-        print("running:", " ".join(command[1:]), file=sys.stderr)
-        subprocess.run(command, check=False)
-    return json.loads(summary.read_text()) if summary.exists() else None
+    return run_scene(TISPH, scene, OUT / label, sets, reuse)
 
 
 def force_noise(out, t_from):

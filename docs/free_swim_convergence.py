@@ -12,10 +12,10 @@ the Richardson estimate of the converged speed and its observed order.
 
 import argparse
 import csv
-import json
 import math
-import subprocess
 from pathlib import Path
+
+from scene_runs import run_scene
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -72,18 +72,11 @@ def main():
     for cfl in args.cfl:
         for dx in args.dx:
             out = args.out / f"dx{dx:.4g}_cfl{cfl}"
-            command = [str(args.tisph), "run", "fish_free_swim", "--standalone", "--quiet", "--out", str(out)]
-            for s in [f"resolution.dx={dx}", f"solver.cfl={cfl}", f"time.end={args.end}",
-                      "output.frames=0", "output.png=false"] + args.set:
-                command += ["--set", s]
-            if args.reuse and (out / "summary.json").exists():
-                print(f"reusing {out}", flush=True)
-            else:
-                print(" ".join(command), flush=True)
-                done = subprocess.run(command, capture_output=True, text=True)
-                if not (out / "summary.json").exists():
-                    raise SystemExit(f"no summary.json: {done.stderr.strip()}")
-            s = json.loads((out / "summary.json").read_text())
+            sets = [f"resolution.dx={dx}", f"solver.cfl={cfl}", f"time.end={args.end}",
+                    "output.frames=0", "output.png=false"] + args.set
+            s = run_scene(args.tisph, "fish_free_swim", out, sets, args.reuse)
+            if s is None:
+                raise SystemExit(f"fish_free_swim dx {dx}, CFL {cfl}: no summary.json")
             eel = s["swimming"][0]
             row = {
                 "dx": dx, "cfl": cfl, "status": s["status"], "t_end": s["t_end"],

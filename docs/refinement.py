@@ -18,11 +18,11 @@ Standard library only (tomllib: Python >= 3.11).
 """
 import argparse
 import csv
-import json
-import subprocess
 import sys
 import tomllib
 from pathlib import Path
+
+from scene_runs import run_scene
 
 ROOT = Path(__file__).resolve().parent.parent
 TISPH = ROOT / "target" / "release" / "tisph"
@@ -84,19 +84,12 @@ def main():
                 finest = factor == factors[-1]
                 end = min(config["time"]["end"], fifteen if finest else max(1.0, fifteen))
                 label = f"{scene}_{scheme}_dx{dx:g}_t{end:.4g}"
-                out = OUT / label
-                summary = out / "summary.json"
-                if not (reuse and summary.exists()):
-                    command = [str(tisph), "run", scene, "--standalone", "--quiet",
-                               "--out", str(out), "--set", f"solver.scheme={scheme}",
-                               "--set", f"resolution.dx={dx!r}", "--set", f"time.end={end!r}",
-                               "--set", "output.png=false"]
-                    print("running:", " ".join(command[1:]), file=sys.stderr)
-                    subprocess.run(command, check=False, stdout=subprocess.DEVNULL)
-                if not summary.exists():
+                sets = [f"solver.scheme={scheme}", f"resolution.dx={dx!r}",
+                        f"time.end={end!r}", "output.png=false"]
+                s = run_scene(tisph, scene, OUT / label, sets, reuse)
+                if s is None:
                     rows.append(dict(scene=scene, scheme=scheme, dx=dx, status="no summary"))
                     continue
-                s = json.loads(summary.read_text())
                 rows.append(dict(
                     scene=scene, scheme=scheme, dx=dx, t_end=round(end, 6),
                     particles=s["particles"]["fluid"], steps=s["steps"],

@@ -24,12 +24,12 @@ fish free alone, and writes `free_pair.csv` (speed of each, per period).
 
 import argparse
 import csv
-import json
 import math
 import re
-import subprocess
 import sys
 from pathlib import Path
+
+from scene_runs import run_scene
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -50,22 +50,9 @@ def rename_scene(head, scene):
 def run(tisph, config, out, sets, reuse=False):
     """Runs one scene (or, with `reuse`, takes the summary already in `out`);
     returns its summary (the run's failure is reported, not raised)."""
-    summary = out / "summary.json"
-    if reuse and summary.exists():
-        s = json.loads(summary.read_text())
-        print(f"{out}: reused, {s['status']}, {s['steps']} steps", flush=True)
-        return s
-    summary.unlink(missing_ok=True)
-    command = [str(tisph), "run", str(config), "--standalone", "--quiet", "--out", str(out)]
-    for s in sets:
-        command += ["--set", s]
-    print(" ".join(command), flush=True)
-    done = subprocess.run(command, capture_output=True, text=True)
-    if not summary.exists():
-        sys.exit(f"{config}: no summary.json\n{done.stderr}")
-    s = json.loads(summary.read_text())
-    print(f"  {s['status']}, {s['steps']} steps, {s['particles']['fluid']} fluid particles, "
-          f"{s['cpu_seconds']:.1f} CPU s", flush=True)
+    s = run_scene(tisph, config, out, sets, reuse)
+    if s is None:
+        sys.exit(f"{config}: no summary.json")
     return s
 
 
