@@ -3,11 +3,14 @@
 //! typed messages and from raw bus payloads, and recovery of a cut-off log.
 
 mod common;
+#[path = "../../tests/common/python.rs"]
+mod python;
 
 use common::{FRAME_EVERY, STEPS, Step, body_node, run, steps};
 use protocol::wire::{
     self, BodyCommand, BodyStates, Forces, Header, Message, ParticleFrame, RunId, StepRequest, keys,
 };
+use python::python_with;
 use recorder::{INVALID_TOPIC, McapRecorder, Received, Recorded, RecorderOptions, recover};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -577,25 +580,9 @@ fn recover_refuses_what_is_not_mcap_and_its_own_input() {
 /// `recorder/tests/read_mcap.py` on a log, or `None` (with the reason printed)
 /// where python3 with `mcap` and `cbor2` is not installed.
 fn python_read(path: &Path) -> Option<serde_json::Value> {
-    let probe = Command::new("python3")
-        .args(["-c", "import mcap, cbor2"])
-        .output();
-    match probe {
-        Ok(out) if out.status.success() => {}
-        Ok(out) => {
-            println!(
-                "skipped: python3 lacks mcap/cbor2 (pip install -r requirements-ci.txt): {}",
-                String::from_utf8_lossy(&out.stderr).trim()
-            );
-            return None;
-        }
-        Err(e) => {
-            println!("skipped: no python3: {e}");
-            return None;
-        }
-    }
+    let python = python_with("mcap, cbor2")?;
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/read_mcap.py");
-    let out = Command::new("python3")
+    let out = Command::new(python)
         .arg(&script)
         .arg(path)
         .output()

@@ -6,6 +6,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdout, Command, Stdio};
 use std::time::{Duration, Instant};
 
+mod python;
+#[allow(unused_imports)] // not every test binary reads from Python
+pub use python::python_with;
+
 /// The `tisph` binary under test.
 pub fn tisph() -> Command {
     Command::new(env!("CARGO_BIN_EXE_tisph"))
@@ -136,21 +140,6 @@ pub fn node_args(
     ]);
     fluid.extend(owned(sets));
     [recorder, body, fluid]
-}
-
-/// `$PYTHON` (default `python3`) if it imports `modules` (a Python import
-/// list, "zenoh, cbor2"); None, with the reason printed, if not.
-pub fn python_with(modules: &str) -> Option<String> {
-    let python = std::env::var("PYTHON").unwrap_or_else(|_| "python3".to_string());
-    let probe = Command::new(&python)
-        .args(["-c", &format!("import {modules}")])
-        .output();
-    if probe.is_ok_and(|o| o.status.success()) {
-        Some(python)
-    } else {
-        eprintln!("skipped: {python} cannot import {modules} (pip install -r requirements-ci.txt)");
-        None
-    }
 }
 
 /// `examples/heaving_cylinder.py`'s arguments for `moving_cylinder_re1000` at
