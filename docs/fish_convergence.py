@@ -24,9 +24,8 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from free_swim_convergence import richardson
-from scene_runs import run_scene
+from scene_runs import REPO, TISPH, run_scene
 
-REPO = Path(__file__).resolve().parent.parent
 SCENES = ["fish_single", "leech_single", "fish_pair", "fish_four_aligned", "fish_four_staggered"]
 
 
@@ -43,7 +42,7 @@ def relative(a, b):
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("scenes", nargs="*", default=SCENES)
-    p.add_argument("--tisph", type=Path, default=REPO / "target" / "release" / "tisph")
+    p.add_argument("--tisph", type=Path, default=TISPH)
     p.add_argument("--out", type=Path, default=REPO / "out" / "fish_convergence")
     p.add_argument("--dx", type=float, nargs="+", default=[0.04, 0.02, 0.0125])
     p.add_argument("--end", type=float, default=10.0, help="end time (10 periods of a T = 1 fish)")

@@ -11,12 +11,9 @@ minutes). Standard library only.
 """
 import csv
 import sys
-from pathlib import Path
 
-from scene_runs import run_scene
+from scene_runs import REPO as ROOT, TISPH, run_scene
 
-ROOT = Path(__file__).resolve().parent.parent
-TISPH = ROOT / "target" / "release" / "tisph"
 OUT = ROOT / "out" / "forces_study"
 
 PASSES_0_A2 = ["pressure.body_passes=0", "solver.shifting_coefficient=2"]

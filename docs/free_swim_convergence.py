@@ -15,9 +15,8 @@ import csv
 import math
 from pathlib import Path
 
-from scene_runs import run_scene
+from scene_runs import REPO, TISPH, run_scene
 
-REPO = Path(__file__).resolve().parent.parent
 
 
 def window_speed(out, a, b):
@@ -58,7 +57,7 @@ def richardson(h, u):
 
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--tisph", type=Path, default=REPO / "target" / "release" / "tisph")
+    p.add_argument("--tisph", type=Path, default=TISPH)
     p.add_argument("--out", type=Path, default=REPO / "out" / "free_swim_convergence")
     # Spacings that divide the 10 × 2 tank (1/30 is written 0.03333333333333333).
     p.add_argument("--dx", type=float, nargs="+", default=[0.05, 0.04, 1 / 30, 0.025])

@@ -22,10 +22,8 @@ import sys
 import tomllib
 from pathlib import Path
 
-from scene_runs import run_scene
+from scene_runs import REPO as ROOT, TISPH, run_scene
 
-ROOT = Path(__file__).resolve().parent.parent
-TISPH = ROOT / "target" / "release" / "tisph"
 OUT = ROOT / "out" / "refinement"
 SCENES = [
     "moving_cylinder_re1000",

@@ -29,9 +29,8 @@ import re
 import sys
 from pathlib import Path
 
-from scene_runs import run_scene
+from scene_runs import REPO, TISPH, run_scene
 
-REPO = Path(__file__).resolve().parent.parent
 
 def split_bodies(text):
     """The scene file's text before the first [[bodies]] and each [[bodies]] table."""
@@ -49,7 +48,7 @@ def rename_scene(head, scene):
 
 def run(tisph, config, out, sets, reuse=False):
     """Runs one scene (or, with `reuse`, takes the summary already in `out`);
-    returns its summary (the run's failure is reported, not raised)."""
+    returns its summary (a blow-up is a summary; no summary at all exits)."""
     s = run_scene(tisph, config, out, sets, reuse)
     if s is None:
         sys.exit(f"{config}: no summary.json")
@@ -207,7 +206,7 @@ def free_pair(args, sets):
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("scenes", nargs="*", default=["fish_pair", "fish_four_aligned", "fish_four_staggered"])
-    p.add_argument("--tisph", type=Path, default=REPO / "target" / "release" / "tisph")
+    p.add_argument("--tisph", type=Path, default=TISPH)
     p.add_argument("--out", type=Path, default=REPO / "out" / "schooling")
     p.add_argument("--dx", type=float, default=0.02)
     p.add_argument("--end", type=float, default=6.0)
