@@ -7,20 +7,22 @@ fits of docs/forces_study.csv (README, "Forces on a body").
 On a sinusoid x = x0 + A(1 - cos wt) the lagged model
 -m_a a(t - tau) - c u(t - tau) cannot be fitted: a(t - tau) =
 cos(w tau) a(t) + w sin(w tau) u(t), the same two functions, so tau trades
-against c. But a lag shows as an apparent damping m_a w sin(w tau) on top
-of the fluid's dissipation, which is not negative (the fluid only takes
-energy from the body). So the fitted damping bounds a lag:
+against c. In complex amplitudes the fit F = -m a - c' u + F0 gives
+c' + i w m = (c + i w m_a) exp(-i w tau): a lag turns part of the inertial
+force into an apparent damping. If the lag-free damping c is not negative
+(the scheme adds no energy to the flow; over whole periods of a settled,
+linear, single-harmonic response), the fitted c' and m bound a lag:
 
-    w tau <= asin(c / (m_a w)),      m_a = C_a rho pi R^2 (the fitted C_a).
+    tan(w tau) <= c' / (w m),      m = C_a rho pi R^2 (the fitted C_a).
 
-A force that leads the motion gives a negative apparent damping, which a
-dissipation of unknown size could hide: this bound is one-sided. With the
-Stokes layer of the unbounded cylinder as the physical part of the
-dissipation, c_S = 4 pi rho R sqrt(w nu / 2) (the leading term of Wang
-1968, J. Fluid Mech. 32: C_d = 3 pi^3 / (2 KC) (pi beta)^(-1/2)), the rest
-of c gives the lag estimate tau_S. Standard library only; the scene's
-radius, period, density and viscosity are read from
-configs/cylinder_oscillating.toml.
+A force that leads the motion lowers c', which a lag-free damping of
+unknown size could hide: the bound is one-sided. If the lag-free damping
+is at least the Stokes layer's of the unbounded cylinder,
+c_S = 4 pi rho R sqrt(w nu / 2) (the leading term of Wang 1968, J. Fluid
+Mech. 32: C_d = 3 pi^3 / (2 KC) (pi beta)^(-1/2), |u|u linearised as
+(8 / 3 pi) U u), the bound tightens to tan(w tau) <= (c' - c_S) / (w m).
+Standard library only; the scene's radius, period, density and viscosity
+are read from configs/cylinder_oscillating.toml.
 """
 import argparse
 import csv
@@ -62,9 +64,7 @@ def main():
             mass = ca * rho * math.pi * radius**2
 
             def lag(damping):
-                # Past |c| = m_a w no lag explains the damping.
-                s = damping / (mass * omega)
-                return math.asin(s) / omega if abs(s) <= 1.0 else math.nan
+                return math.atan2(damping, mass * omega) / omega
 
             rows.append({
                 "case": row["case"],
@@ -75,18 +75,18 @@ def main():
                 "damping": c,
                 "ca": ca,
                 "lag_bound_over_period": lag(c) / period,
-                "lag_stokes_over_period": lag(c - c_stokes) / period,
+                "lag_bound_above_stokes_over_period": lag(c - c_stokes) / period,
             })
     print(f"{SCENE}: R = {radius}, T = {period:.4f}, nu = {nu:.3g}; "
           f"Stokes-layer damping of the unbounded cylinder c_S = {c_stokes:.4f}")
     print("| case | settings | dx | steps | Δt/T | damping c | C_a "
-          "| lag bound τ/T | τ/T beyond c_S |")
+          "| lag bound τ/T | bound above c_S |")
     print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['case']} | {r['sets']} | {r['dx']} | {r['steps']} "
               f"| {100 * r['dt_over_period']:.2f} % | {r['damping']:.3f} | {r['ca']:.3f} "
               f"| {100 * r['lag_bound_over_period']:.2f} % "
-              f"| {100 * r['lag_stokes_over_period']:.2f} % |")
+              f"| {100 * r['lag_bound_above_stokes_over_period']:.2f} % |")
     if args.csv:
         with open(args.csv, "w", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=list(rows[0]))
