@@ -31,7 +31,8 @@ import sys
 import tomllib
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+from scene_runs import REPO as ROOT
+
 SCENE = "cylinder_oscillating"
 
 
@@ -43,6 +44,11 @@ def scene_constants():
     fluid = scene["fluid"]
     nu = fluid["velocity_scale"] * fluid["length_scale"] / fluid["reynolds"]
     return body["radius"], body["period"], fluid["density"], nu, scene["time"]["end"]
+
+
+def lag(damping, mass, omega):
+    """The lag whose apparent damping is `damping`: tan(w tau) = damping / (w m)."""
+    return math.atan2(damping, mass * omega) / omega
 
 
 def main():
@@ -62,10 +68,6 @@ def main():
             dt = float(sets.get("time.end", end)) / steps
             c, ca = float(row["damping"]), float(row["ca"])
             mass = ca * rho * math.pi * radius**2
-
-            def lag(damping):
-                return math.atan2(damping, mass * omega) / omega
-
             rows.append({
                 "case": row["case"],
                 "sets": row["sets"] or "defaults",
@@ -74,8 +76,8 @@ def main():
                 "dt_over_period": dt / period,
                 "damping": c,
                 "ca": ca,
-                "lag_bound_over_period": lag(c) / period,
-                "lag_bound_above_stokes_over_period": lag(c - c_stokes) / period,
+                "lag_bound_over_period": lag(c, mass, omega) / period,
+                "lag_bound_above_stokes_over_period": lag(c - c_stokes, mass, omega) / period,
             })
     print(f"{SCENE}: R = {radius}, T = {period:.4f}, nu = {nu:.3g}; "
           f"Stokes-layer damping of the unbounded cylinder c_S = {c_stokes:.4f}")
