@@ -125,6 +125,17 @@ impl Hosts {
         spawn_piped(c)
     }
 
+    /// `tisph <args>` on host `name`, started, its stderr piped.
+    fn spawn(&self, name: &str, args: &[&str]) -> Child {
+        let mut c = self.command(name, env!("CARGO_BIN_EXE_tisph"));
+        c.args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    }
+
     /// `tisph <args>` on host `name`, to its end.
     fn tisph(&self, name: &str, args: &[&str]) -> Output {
         self.command(name, env!("CARGO_BIN_EXE_tisph"))
@@ -633,8 +644,36 @@ fn mutual_tls_and_access_control_admit_the_run_and_refuse_the_rest() {
 
     let out = dir.join("bus");
     let run = "secure";
+    // A node with a valid certificate publishes where it may not: the other
+    // run's requests, states, diagnostics (its last one ends the run) under
+    // this run's id, once it sees the body node (so the routes to it are up).
+    // zenoh accepts the puts; the router drops them. It starts before the
+    // run and waits for the body node, which a run this short could
+    // otherwise finish before the replay's session is open.
+    let mut replay = hosts.spawn(
+        "intruder",
+        &[
+            "replay",
+            other.join("run.mcap").to_str().unwrap(),
+            "--run-id",
+            run,
+            "--speed",
+            "0",
+            "--wait-for",
+            "bodies",
+            "--bus-config",
+            controller.to_str().unwrap(),
+        ],
+    );
     let mut said = Vec::new();
     let body_said = finish(three_nodes(&hosts, run, &out, &buses, &SETS), || {
+        let status = wait_within(&mut replay, Duration::from_secs(60), "the replay");
+        assert!(status.success(), "replay: {}", stderr_of(&mut replay));
+        said.push(
+            "the controller's certificate replaying another run: published, dropped by the router"
+                .to_string(),
+        );
+        // The refused sessions need only the router.
         let mut join = |bus: &Path, what: &str| {
             let o = hosts.tisph(
                 "intruder",
@@ -653,34 +692,6 @@ fn mutual_tls_and_access_control_admit_the_run_and_refuse_the_rest() {
         };
         join(&bare, "no certificate");
         join(&rogue, "another authority's certificate");
-        // A node with a valid certificate publishes where it may not: the
-        // other run's requests, states, diagnostics (its last one ends the run)
-        // under this run's id, once it sees the body node (so the routes to it
-        // are up). zenoh accepts the puts; the router drops them.
-        let o = hosts.tisph(
-            "intruder",
-            &[
-                "replay",
-                other.join("run.mcap").to_str().unwrap(),
-                "--run-id",
-                run,
-                "--speed",
-                "0",
-                "--wait-for",
-                "bodies",
-                "--bus-config",
-                controller.to_str().unwrap(),
-            ],
-        );
-        assert!(
-            o.status.success(),
-            "replay: {}",
-            String::from_utf8_lossy(&o.stderr)
-        );
-        said.push(
-            "the controller's certificate replaying another run: published, dropped by the router"
-                .to_string(),
-        );
     });
     for line in &said {
         println!("{line}");
