@@ -275,7 +275,7 @@ fn recover(log: &Path, output: Option<PathBuf>) -> Result<ExitCode> {
         }
         Err(e) => {
             eprintln!("error: {e}");
-            Ok(ExitCode::from(1))
+            Ok(ExitCode::from(if e.is_bad_input() { 2 } else { 1 }))
         }
     }
 }
@@ -342,7 +342,20 @@ fn main() -> ExitCode {
         Ok(code) => code,
         Err(e) => {
             eprintln!("error: {e:#}");
-            ExitCode::from(1)
+            ExitCode::from(if e.is::<BadInput>() { 2 } else { 1 })
         }
     }
 }
+
+/// An error of the input a command was given (a missing or unreadable
+/// file, not what it must be), not of the work: exit 2, like a bad config.
+#[derive(Debug)]
+pub(crate) struct BadInput(pub String);
+
+impl std::fmt::Display for BadInput {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for BadInput {}

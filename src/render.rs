@@ -2,7 +2,8 @@
 //! animated GIF, on one colour scale for the whole run, with the bodies'
 //! outlines at each frame's step. It reads nothing but the log.
 
-use anyhow::{Context, Result, bail};
+use crate::BadInput;
+use anyhow::{Context, Result};
 use fluid_node::frames::{frame_bounds, frame_vorticity, particle_spacing, vorticity_method};
 use pictures::animation::{Canvas, GifWriter};
 use pictures::fields::{Arrows, Field, Figure, data_range, draw_figure};
@@ -219,24 +220,26 @@ pub(crate) fn render(args: RenderArgs) -> Result<ExitCode> {
         bytes,
         damage,
         problems,
-    } = read_frames(log)?;
+    } = read_frames(log).map_err(|e| BadInput(e.to_string()))?;
     for problem in &problems {
         eprintln!("warning: {}: skipped {problem}", log.display());
     }
     let Some(first) = frames.first() else {
         if let Some(damage) = &damage {
-            bail!(
+            return Err(BadInput(format!(
                 "no particle frame is readable before the damage: {}",
                 damage_note(log, bytes, damage)
-            );
+            ))
+            .into());
         }
-        bail!(
+        return Err(BadInput(format!(
             "{} holds no particle frames ({} messages): a run records them only with \
              output.frames > 0 (the default is 50); run the scene again with frames, e.g. \
              `tisph run SCENE --set output.frames=50`",
             log.display(),
             messages
-        );
+        ))
+        .into());
     };
     let dx = particle_spacing(&first.frame).with_context(|| {
         format!(

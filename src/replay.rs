@@ -27,28 +27,30 @@ pub struct ReplayArgs {
     #[arg(long)]
     fluid: bool,
     /// --fluid: output directory (default: out/<scene>_replay).
-    #[arg(long)]
+    #[arg(long, requires = "fluid")]
     out: Option<PathBuf>,
     /// --fluid: the scene to run (default: the one the log recorded); must
     /// be the recorded scene.
-    #[arg(long)]
+    #[arg(long, requires = "fluid")]
     config: Option<String>,
     /// --fluid: override a value of the scene (the replay then differs from
     /// the recording, and stops where the requests first differ).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
+    #[arg(long = "set", value_name = "KEY=VALUE", requires = "fluid")]
     set: Vec<String>,
-    /// Pace: ×X the recorded pace; 0 publishes as fast as possible.
-    #[arg(long, default_value_t = 1.0)]
+    /// Pace: ×X the recorded pace; 0 publishes as fast as possible (not
+    /// with --fluid, which runs as fast as it can).
+    #[arg(long, default_value_t = 1.0, conflicts_with = "fluid")]
     speed: f64,
     /// Run id to publish (or re-simulate) under (default: the recorded one).
     #[arg(long)]
     run_id: Option<String>,
-    /// TOML file with the [bus] table to publish on (default: loopback peers).
-    #[arg(long)]
+    /// TOML file with the [bus] table to publish on (default: loopback
+    /// peers; not with --fluid, which publishes nothing).
+    #[arg(long, conflicts_with = "fluid")]
     bus_config: Option<PathBuf>,
     /// A node whose liveliness token must be up before publishing starts
     /// (repeat); the replay then waits for it to leave before it closes.
-    #[arg(long = "wait-for", value_name = "NODE")]
+    #[arg(long = "wait-for", value_name = "NODE", conflicts_with = "fluid")]
     wait_for: Vec<String>,
     /// No progress bar (errors are still printed).
     #[arg(long)]

@@ -283,11 +283,30 @@ fn recover_rewrites_a_truncated_log_and_says_where_the_damage_began() {
     let all = mcap::MessageStream::new(&log).unwrap().count();
     assert!(kept > 0 && kept < all, "kept {kept} of {all}");
     assert!(text.contains(&format!("kept {kept} messages")), "{text}");
-    // Not an MCAP file at all: an error that says so, exit 1.
+    // Cut inside its first chunk: nothing to keep, an error (exit 2) and no
+    // empty "recovered" file.
+    std::fs::remove_file(out.join("cut.recovered.mcap")).unwrap();
+    std::fs::write(&cut, &log[..200]).unwrap();
+    let o = tisph().arg("recover").arg(&cut).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("no message is readable"), "{err}");
+    assert!(!out.join("cut.recovered.mcap").exists());
+    // Not an MCAP file at all, or no file: an error that says so, exit 2.
     std::fs::write(&cut, b"not a log").unwrap();
     let o = tisph().arg("recover").arg(&cut).output().unwrap();
-    assert_eq!(o.status.code(), Some(1));
+    assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("not an MCAP file"));
+    for command in ["recover", "render"] {
+        let o = tisph()
+            .arg(command)
+            .arg(out.join("missing.mcap"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{command}: {err}");
+        assert!(err.contains("missing.mcap"), "{command}: {err}");
+    }
     let _ = std::fs::remove_dir_all(&out);
 }
 
@@ -464,6 +483,18 @@ fn replay_fluid_re_simulates_the_recorded_run_bit_for_bit() {
     assert_eq!(o.status.code(), Some(2));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("records scene \"fish_single\""), "{err}");
+
+    // Options of the other kind of replay are usage errors, not ignored.
+    for args in [
+        &["--fluid", "--speed", "0"][..],
+        &["--fluid", "--wait-for", "recorder"],
+        &["--out", "elsewhere"],
+    ] {
+        let o = tisph().arg("replay").args(args).arg(&log).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(args[args.len() - 2]), "{args:?}: {err}");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -63,6 +63,14 @@ pub enum RecoverError {
     NotMcap { path: PathBuf },
     #[error("the recovered file must not overwrite its input {path}")]
     SamePath { path: PathBuf },
+    #[error(
+        "{path}: no message is readable, damage from byte {offset}: {reason}; nothing was written"
+    )]
+    NothingReadable {
+        path: PathBuf,
+        offset: u64,
+        reason: String,
+    },
     #[error("cannot create {path}: {source}")]
     Create {
         path: PathBuf,
@@ -73,6 +81,20 @@ pub enum RecoverError {
         path: PathBuf,
         source: mcap::McapError,
     },
+}
+
+impl RecoverError {
+    /// True when the input or the arguments are at fault (a missing file,
+    /// not MCAP, nothing readable, the output on the input), not the writing.
+    pub fn is_bad_input(&self) -> bool {
+        matches!(
+            self,
+            Self::Read { .. }
+                | Self::NotMcap { .. }
+                | Self::SamePath { .. }
+                | Self::NothingReadable { .. }
+        )
+    }
 }
 
 /// Bytes of a record's opcode and length.
@@ -108,6 +130,16 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoveryReport, RecoverErr
     let damage = walk(&bytes, &mut copier)?;
     let messages = copier.messages;
     copier.writer.finish().map_err(write_error)?;
+    if let (0, Some(d)) = (messages, &damage) {
+        // An empty "recovered" log would only hide that nothing was saved.
+        drop(copier);
+        let _ = std::fs::remove_file(output);
+        return Err(RecoverError::NothingReadable {
+            path: input.to_path_buf(),
+            offset: d.offset,
+            reason: d.reason.clone(),
+        });
+    }
     Ok(RecoveryReport {
         messages,
         input_bytes: bytes.len() as u64,

@@ -513,6 +513,25 @@ fn a_log_cut_after_its_data_keeps_every_message_and_says_what_is_missing() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+#[test]
+fn a_log_cut_inside_its_first_chunk_is_an_error_and_writes_nothing() {
+    let dir = temp_dir("first-chunk");
+    let path = dir.join("run.mcap");
+    record_typed(&path, &small_chunks()).finish().unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    // The magic, the header record and a part of the first chunk after it.
+    let truncated = dir.join("cut.mcap");
+    std::fs::write(&truncated, &bytes[..bytes.len().min(200)]).unwrap();
+    let fixed = dir.join("recovered.mcap");
+    let e = recover(&truncated, &fixed).unwrap_err();
+    assert!(e.is_bad_input(), "{e}");
+    let text = e.to_string();
+    assert!(text.contains("no message is readable"), "{text}");
+    assert!(text.contains("cut.mcap"), "{text}");
+    assert!(!fixed.exists(), "an empty recovered log was left behind");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 /// The frames and body states `recorder::read_log` decodes from a log, by step.
 fn frames_and_states(path: &Path) -> (Vec<ParticleFrame>, Vec<BodyStates>, recorder::RecordedLog) {
     let log = recorder::read_log(path).unwrap();
