@@ -101,6 +101,11 @@ CASES = [
     ("tau_start_Re3000_D50", "cylinder_start", ["fluid.reynolds=3000"], True),
     ("tau_start_Re3000_D70", "cylinder_start",
      ["resolution.dx=0.014285714285714285", "fluid.reynolds=3000"], True),
+    # Re = 40, whose boundary layer (2 √(ν t) = 0.22 D at t_R = 1) every
+    # spacing resolves: what is left of the error there is not the layer's.
+    ("tau_start_Re40_D10", "cylinder_start", ["resolution.dx=0.1", "fluid.reynolds=40"], False),
+    ("tau_start_Re40_D20", "cylinder_start", D20 + ["fluid.reynolds=40"], False),
+    ("tau_start_Re40_D40", "cylinder_start", ["resolution.dx=0.025", "fluid.reynolds=40"], True),
     ("start_Re3000_D20", "cylinder_start", D20 + ALPHA + ["fluid.reynolds=3000"], False),
     ("start_Re3000_D20_gmres4", "cylinder_start", D20 + ALPHA + GMRES + ["fluid.reynolds=3000"], False),
     ("moving_cylinder", "moving_cylinder_re1000", MOVING_A03, False),

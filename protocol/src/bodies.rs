@@ -127,6 +127,23 @@ pub enum Shape {
     },
 }
 
+impl Shape {
+    /// The outline's smallest and largest width in its rest frame: no
+    /// rotation makes the body narrower than the first, and no tank whose
+    /// diagonal is shorter than the second holds it. For a profile the
+    /// smallest is its greatest thickness t·c (NACA 4-digit: at 30 % chord).
+    pub fn extents(&self) -> (f64, f64) {
+        match *self {
+            Shape::Naca {
+                length, thickness, ..
+            } => (thickness * length, length),
+            Shape::Leech { length, thickness } => (thickness, length.hypot(thickness)),
+            Shape::Cylinder { radius } => (2.0 * radius, 2.0 * radius),
+            Shape::Block { size } => (size[0].min(size[1]), size[0].hypot(size[1])),
+        }
+    }
+}
+
 /// NACA trailing edge: the row of `naca4_thickness.csv` to use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub enum TrailingEdge {

@@ -883,6 +883,22 @@ impl SceneConfig {
                 message,
             }
         })?;
+        let [w, h] = self.domain.size;
+        for (i, body) in self.bodies.iter().enumerate() {
+            // Before the body is sampled: a body larger than the tank would
+            // take millions of particles to be refused by the placement check.
+            let (narrowest, widest) = body.shape.extents();
+            if narrowest >= w.min(h) || widest >= w.hypot(h) {
+                return bad(
+                    &format!("bodies[{i}]"),
+                    format!(
+                        "`{}` is {narrowest} across at its narrowest and {widest} at its widest: \
+                         it cannot fit in the {w} × {h} tank (domain.size)",
+                        body.name
+                    ),
+                );
+            }
+        }
         if let Err(e) = self.bus.check() {
             return bad(&format!("bus.{}", e.key), e.message);
         }
@@ -1282,6 +1298,26 @@ end = 1.0
                 .to_string();
             assert!(e.contains(&format!("--set {set}: {key}:")), "{set}: {e}");
             assert!(e.contains("t.toml"), "{set}: {e}");
+        }
+    }
+
+    #[test]
+    fn a_body_larger_than_its_tank_is_refused_before_it_is_sampled() {
+        for (scene, set) in [
+            ("cylinder_start", "bodies.0.radius=100"),
+            ("cylinder_start", "domain.size=[0.9, 20.0]"),
+            ("moving_block_re1000", "bodies.0.size=[40.0, 0.5]"),
+        ] {
+            let e = SceneConfig::load_scene(scene, &[set.to_string()])
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains("bodies[0]") && e.contains("cannot fit"),
+                "{set}: {e}"
+            );
+        }
+        for scene in crate::scenes::names() {
+            SceneConfig::load_scene(scene, &[]).unwrap();
         }
     }
 
