@@ -883,6 +883,23 @@ impl SceneConfig {
                 message,
             }
         })?;
+        let lid = self.max_wall_speed();
+        if self.is_cavity()
+            && self.bodies.is_empty()
+            && (self.fluid.velocity_scale - lid).abs() > 1e-12 * lid
+        {
+            return bad(
+                "fluid.velocity_scale",
+                format!(
+                    "{} is not the speed of the fastest wall ({lid}), the velocity of a \
+                     cavity's Reynolds number: the flow would run at Re = {} while the \
+                     scene and its reference comparisons say {}; set fluid.velocity_scale = {lid}",
+                    self.fluid.velocity_scale,
+                    lid / self.fluid.velocity_scale * self.fluid.reynolds,
+                    self.fluid.reynolds
+                ),
+            );
+        }
         let [w, h] = self.domain.size;
         for (i, body) in self.bodies.iter().enumerate() {
             // Before the body is sampled: a body larger than the tank would
@@ -1299,6 +1316,23 @@ end = 1.0
             assert!(e.contains(&format!("--set {set}: {key}:")), "{set}: {e}");
             assert!(e.contains("t.toml"), "{set}: {e}");
         }
+    }
+
+    #[test]
+    fn a_cavity_whose_velocity_scale_is_not_its_lid_speed_is_refused() {
+        let e = SceneConfig::load_scene("cavity_re100", &["domain.walls.top=[2.0, 0.0]".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("fluid.velocity_scale") && e.contains("Re = 200"),
+            "{e}"
+        );
+        let sets = [
+            "domain.walls.top=[2.0, 0.0]".into(),
+            "fluid.velocity_scale=2".into(),
+        ];
+        let c = SceneConfig::load_scene("cavity_re100", &sets).unwrap();
+        assert_eq!(c.fluid.viscosity(), 0.02);
     }
 
     #[test]
