@@ -488,7 +488,14 @@ pub fn decode<M: Message>(payload: &[u8]) -> Result<M, DecodeError> {
     let mut rest = payload;
     let envelope: EnvelopeIn<M> = match ciborium::from_reader(&mut rest) {
         Ok(envelope) => envelope,
-        Err(error) => return Err(diagnose::<M>(payload, cbor_reason(error))),
+        Err(error) => {
+            let reason = cbor_reason(error);
+            let reason = match wrong_type_at::<M>(payload, &reason) {
+                Some(place) => format!("{place}: {reason}"),
+                None => reason,
+            };
+            return Err(diagnose::<M>(payload, reason));
+        }
     };
     if !rest.is_empty() {
         return Err(DecodeError::Malformed {
@@ -530,6 +537,117 @@ fn cbor_reason(error: ciborium::de::Error<std::io::Error>) -> String {
         Error::Semantic(Some(at), message) => format!("{message} (at byte {at})"),
         Error::Semantic(None, message) => message,
         Error::RecursionLimitExceeded => "values nested too deeply".to_string(),
+    }
+}
+
+/// Where in a payload the value of a wrong type is that `reason` (the
+/// decoder's "invalid type: integer `0`, expected f64") speaks of, as a path
+/// (`message.bodies[0].velocities[3][1]`), which the decoder does not say.
+/// Found by repair: the first value of the found type which, given the
+/// expected type instead, makes that error go away. None when the reason is
+/// no type error or no single value explains it.
+fn wrong_type_at<M: Message>(payload: &[u8], reason: &str) -> Option<String> {
+    use ciborium::Value;
+    let rest = reason.strip_prefix("invalid type: ")?;
+    let (found, expected) = rest.split_once(", expected ")?;
+    let expected = expected.split(" (at byte").next()?;
+    let is_found = |v: &Value| match v {
+        Value::Integer(_) => found.starts_with("integer"),
+        Value::Float(_) => found.starts_with("floating point"),
+        Value::Text(_) => found.starts_with("string"),
+        Value::Bool(_) => found.starts_with("boolean"),
+        Value::Null => found.starts_with("unit") || found.starts_with("null"),
+        _ => false,
+    };
+    let float = ["f64", "f32", "float"].iter().any(|t| expected.contains(t));
+    let integer = ["u8", "u16", "u32", "u64", "i32", "i64", "usize", "integer"]
+        .iter()
+        .any(|t| expected.contains(t));
+    let repair = |v: &Value| -> Option<Value> {
+        let number = match v {
+            Value::Integer(i) => i128::from(*i) as f64,
+            Value::Float(x) => *x,
+            _ => 0.0,
+        };
+        if float {
+            Some(Value::Float(number))
+        } else if integer {
+            Some(Value::Integer((number.max(0.0) as u64).into()))
+        } else if expected.contains("string") {
+            Some(Value::Text(String::new()))
+        } else if expected.contains("bool") {
+            Some(Value::Bool(false))
+        } else {
+            None
+        }
+    };
+    let whole: Value = ciborium::from_reader(payload).ok()?;
+    let mut paths = Vec::new();
+    leaves(&whole, "", &mut Vec::new(), &is_found, &mut paths);
+    paths.into_iter().find_map(|(path, indices)| {
+        let mut repaired = whole.clone();
+        let leaf = indices.iter().try_fold(&mut repaired, |v, &k| match v {
+            Value::Array(items) => items.get_mut(k),
+            Value::Map(entries) => entries.get_mut(k).map(|(_, v)| v),
+            _ => None,
+        })?;
+        let replacement = repair(leaf)?;
+        // A value that the replacement itself makes wrong is not the one.
+        let introduced = format!(
+            "invalid type: {}",
+            match replacement {
+                Value::Float(_) => "floating point",
+                Value::Integer(_) => "integer",
+                Value::Text(_) => "string",
+                _ => "boolean",
+            }
+        );
+        *leaf = replacement;
+        let mut bytes = Vec::new();
+        ciborium::into_writer(&repaired, &mut bytes).ok()?;
+        match ciborium::from_reader::<EnvelopeIn<M>, _>(bytes.as_slice()) {
+            Ok(_) => Some(path),
+            Err(e) => {
+                let now = cbor_reason(e);
+                (now != reason && !now.starts_with(&introduced)).then_some(path)
+            }
+        }
+    })
+}
+
+/// The paths (printed, and as indices into its arrays and maps) of the
+/// leaves of `value` under `path` that `pick` selects, in payload order.
+fn leaves(
+    value: &ciborium::Value,
+    path: &str,
+    indices: &mut Vec<usize>,
+    pick: &dyn Fn(&ciborium::Value) -> bool,
+    out: &mut Vec<(String, Vec<usize>)>,
+) {
+    use ciborium::Value;
+    let mut child = |k: usize, item: &Value, name: String, out: &mut Vec<_>| {
+        indices.push(k);
+        leaves(item, &name, indices, pick, out);
+        indices.pop();
+    };
+    match value {
+        Value::Array(items) => {
+            for (k, item) in items.iter().enumerate() {
+                child(k, item, format!("{path}[{k}]"), out);
+            }
+        }
+        Value::Map(entries) => {
+            for (k, (key, item)) in entries.iter().enumerate() {
+                let name = match key {
+                    Value::Text(t) if path.is_empty() => t.clone(),
+                    Value::Text(t) => format!("{path}.{t}"),
+                    _ => format!("{path}[{k}]"),
+                };
+                child(k, item, name, out);
+            }
+        }
+        leaf if pick(leaf) => out.push((path.to_string(), indices.clone())),
+        _ => {}
     }
 }
 
@@ -1147,6 +1265,59 @@ mod tests {
         let back: Diagnostics = decode(&encode(&diagnostics)).unwrap();
         assert!(back.divergence_rms.is_nan() && !back.ends_run());
         assert_eq!(encode(&back), encode(&diagnostics));
+    }
+
+    /// `message` re-encoded with the value at `path` (keys and indices) replaced.
+    fn with_value_at(bytes: &[u8], path: &[&str], value: ciborium::Value) -> Vec<u8> {
+        use ciborium::Value;
+        let mut whole: Value = ciborium::from_reader(bytes).unwrap();
+        let mut at = &mut whole;
+        for step in path {
+            at = match at {
+                Value::Map(entries) => {
+                    &mut entries
+                        .iter_mut()
+                        .find(|(k, _)| k.as_text() == Some(step))
+                        .unwrap()
+                        .1
+                }
+                Value::Array(items) => &mut items[step.parse::<usize>().unwrap()],
+                _ => panic!("no {step} in the payload"),
+            };
+        }
+        *at = value;
+        let mut out = Vec::new();
+        ciborium::into_writer(&whole, &mut out).unwrap();
+        out
+    }
+
+    #[test]
+    fn a_value_of_the_wrong_type_is_named_by_its_place_in_the_message() {
+        use ciborium::Value;
+        let f = encode(&frame());
+        // What a Python client writes for 0.0: an integer where a float is expected.
+        let bytes = with_value_at(
+            &f,
+            &["message", "velocities", "2", "1"],
+            Value::Integer(0.into()),
+        );
+        let e = decode::<ParticleFrame>(&bytes).unwrap_err().to_string();
+        assert!(
+            e.contains("message.velocities[2][1]: invalid type: integer `0`, expected float"),
+            "{e}"
+        );
+        let bytes = with_value_at(&f, &["message", "header", "time"], Value::Integer(0.into()));
+        let e = decode::<ParticleFrame>(&bytes).unwrap_err().to_string();
+        assert!(
+            e.contains("message.header.time: invalid type: integer"),
+            "{e}"
+        );
+        let bytes = with_value_at(&f, &["message", "header", "step"], Value::Text("3".into()));
+        let e = decode::<ParticleFrame>(&bytes).unwrap_err().to_string();
+        assert!(
+            e.contains("message.header.step: invalid type: string"),
+            "{e}"
+        );
     }
 
     #[test]
