@@ -93,7 +93,7 @@ impl Launch<'_> {
         struct BusFile<'a> {
             bus: &'a BusConfig,
         }
-        let bus_file = self.out.join("bus.toml");
+        let bus_file = self.out.join(protocol::bus::BUS_FILE);
         std::fs::write(&bus_file, toml::to_string(&BusFile { bus: &bus })?)
             .with_context(|| format!("writing {}", bus_file.display()))?;
         let exe = std::env::current_exe().context("locating the tisph executable")?;

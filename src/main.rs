@@ -258,6 +258,9 @@ fn report(out: &Path) {
             f(&g["v_rms"])
         );
     }
+    for note in s["notes"].as_array().into_iter().flatten() {
+        eprintln!("note: {}", note.as_str().unwrap_or_default());
+    }
     eprintln!("outputs in {}", out.display());
 }
 

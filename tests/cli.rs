@@ -267,6 +267,45 @@ fn standalone_cavity(out: &std::path::Path, set: &[&str]) {
 }
 
 #[test]
+fn a_run_into_an_earlier_runs_directory_names_the_files_it_did_not_write() {
+    let out = temp_dir("stale");
+    standalone_cavity(
+        &out,
+        &[
+            "resolution.dx=0.05",
+            "time.end=0.2",
+            "output.vtk_interval=0.1",
+        ],
+    );
+    let first = summary(&out);
+    let frames: Vec<String> = first["outputs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|o| o.as_str().filter(|o| o.ends_with(".vtu")).map(String::from))
+        .collect();
+    assert!(!frames.is_empty(), "{first}");
+    assert!(
+        !first["notes"].to_string().contains("earlier run"),
+        "{}",
+        first["notes"]
+    );
+    // The same directory, no VTK frames: the old ones stay, and are named.
+    standalone_cavity(&out, &["resolution.dx=0.05", "time.end=0.2"]);
+    let notes = summary(&out)["notes"].to_string();
+    assert!(notes.contains("files of an earlier run"), "{notes}");
+    for frame in &frames {
+        assert!(notes.contains(frame.as_str()), "{frame}: {notes}");
+        assert!(out.join(frame).exists());
+    }
+    assert!(
+        !notes.contains("run.mcap") && !notes.contains("summary.json"),
+        "{notes}"
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
 fn recover_rewrites_a_truncated_log_and_says_where_the_damage_began() {
     let out = temp_dir("recover");
     standalone_cavity(&out, &["resolution.dx=0.05", "time.end=1"]);

@@ -18,7 +18,7 @@ use sph::bodies::BodyForce;
 use sph::simulation::Simulation;
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Instant;
+use std::time::{Instant, SystemTime};
 
 /// Progress of a running scene, for a progress bar.
 #[derive(Debug, Clone, Copy)]
@@ -78,6 +78,7 @@ pub fn run_scene(
 ) -> Result<RunOutcome> {
     std::fs::create_dir_all(out_dir)
         .with_context(|| format!("creating output directory {}", out_dir.display()))?;
+    let started = SystemTime::now();
     let wall = Instant::now();
     let cpu0 = cpu_seconds();
     let mut summary = Summary::new(&config);
@@ -149,9 +150,49 @@ pub fn run_scene(
     summary.wall_seconds = wall.elapsed().as_secs_f64();
     summary.cpu_seconds = cpu_seconds() - cpu0;
     summary.status = status.unwrap_or_else(|| "ok".to_string());
-    let outcome = finish(run, &mut outputs, summary, last_dt);
+    let mut outcome = finish(run, &mut outputs, summary, last_dt);
+    let stale = stale_files(out_dir, started, &outcome.summary.outputs);
+    outcome.summary.notes.extend(stale);
     write_summary(out_dir, &outcome.summary)?;
     Ok(outcome)
+}
+
+/// Files an earlier run left in `out_dir` (none of this run's `outputs`,
+/// its log, summary or bus file, and last written before it `started`): a
+/// note naming them, or none. They are left where they are, since they may
+/// be all that is left of that run, but an old frame or chart beside the new
+/// ones would pass for this run's.
+fn stale_files(out_dir: &Path, started: SystemTime, outputs: &[String]) -> Option<String> {
+    let ours = [recorder::FILE_NAME, "summary.json", protocol::bus::BUS_FILE];
+    let mut stale: Vec<String> = std::fs::read_dir(out_dir)
+        .ok()?
+        .filter_map(|entry| {
+            let entry = entry.ok()?;
+            let meta = entry.metadata().ok()?;
+            let name = entry.file_name().to_string_lossy().into_owned();
+            let older = meta.modified().ok()? < started;
+            (meta.is_file() && older && !ours.contains(&name.as_str()) && !outputs.contains(&name))
+                .then_some(name)
+        })
+        .collect();
+    if stale.is_empty() {
+        return None;
+    }
+    stale.sort();
+    const LISTED: usize = 8;
+    let more = stale.len().saturating_sub(LISTED);
+    stale.truncate(LISTED);
+    Some(format!(
+        "{} holds files of an earlier run that this run did not write, left as they were: {}{}; \
+         remove them or run into a new --out",
+        out_dir.display(),
+        stale.join(", "),
+        if more > 0 {
+            format!(" and {more} more")
+        } else {
+            String::new()
+        }
+    ))
 }
 
 /// `summary.json` in `out_dir`.

@@ -13,6 +13,10 @@
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+/// The file beside a run's outputs with the `[bus]` table its nodes were
+/// started with (written by `tisph run`, read by each node).
+pub const BUS_FILE: &str = "bus.toml";
+
 /// Port of the default loopback endpoints (not zenoh's 7447, so a local zenoh router does not collide).
 pub const DEFAULT_PORT: u16 = 7449;
 
