@@ -24,7 +24,7 @@ fn a_body_outside_the_tank_or_across_a_wall_is_refused() {
     for (sets, at) in [
         (&["bodies.0.position=[50.0, 4.0]"][..], "t = 0.000000"),
         (&["bodies.0.position=[0.5, 4.0]"][..], "x = -0.5"),
-        (&["bodies.0.radius=10"][..], "outside the tank"),
+        (&["bodies.0.radius=3.5"][..], "outside the tank"),
     ] {
         let e = check("moving_cylinder_re1000", sets).unwrap_err();
         assert!(
@@ -32,6 +32,9 @@ fn a_body_outside_the_tank_or_across_a_wall_is_refused() {
             "{sets:?}: {e}"
         );
     }
+    // Wider than the tank: refused by the config, before it is sampled.
+    let e = check("moving_cylinder_re1000", &["bodies.0.radius=10"]).unwrap_err();
+    assert!(e.starts_with("config: ") && e.contains("cannot fit"), "{e}");
     // Fine at the scene's end time, through the right wall later on.
     let e = check("moving_cylinder_re1000", &["time.end=200"]).unwrap_err();
     assert!(e.contains("x = 15.") && e.contains("time.end"), "{e}");
