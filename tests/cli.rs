@@ -267,6 +267,31 @@ fn standalone_cavity(out: &std::path::Path, set: &[&str]) {
 }
 
 #[test]
+fn a_step_cut_short_by_an_output_time_is_as_stable_as_a_whole_one() {
+    // Snapshots 10⁻⁴ apart in a run whose steps are about 0.2: the second is
+    // reached by a step of 10⁻⁴, which with the scene's fixed α corrected
+    // the density 2 000 times as hard as a whole step and blew up (fluid at
+    // 43 U) until the cut step kept a whole step's rate.
+    let out = temp_dir("short-step");
+    let o = tisph()
+        .args(["run", "moving_cylinder_re1000", "--quiet", "--standalone"])
+        .args([
+            "--set",
+            "time.end=0.6",
+            "--set",
+            "output.snapshot_times=[0.5, 0.5001]",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let s = summary(&out);
+    assert!(o.status.success(), "{}", s["status"]);
+    assert_eq!(s["status"], "ok");
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
 fn a_run_into_an_earlier_runs_directory_names_the_files_it_did_not_write() {
     let out = temp_dir("stale");
     standalone_cavity(

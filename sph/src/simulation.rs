@@ -374,7 +374,10 @@ impl Simulation {
     }
 
     /// Δt = min(C h/u_max, 0.125 h²/ν, 0.25 √(h/|a|max)) [, C h/c0 for WCSPH].
-    fn time_step(&self, t_limit: f64) -> f64 {
+    /// The step to take towards `t_limit`: the stability limits' step,
+    /// or what is left to `t_limit` when that is less than 1.5 of it
+    /// (the second value is the limits' own step either way).
+    fn time_step(&self, t_limit: f64) -> (f64, f64) {
         let s = &self.config.solver;
         let h = self.kernel.h();
         let u_max = self
@@ -399,9 +402,9 @@ impl Simulation {
         }
         let remaining = t_limit - self.time;
         if remaining < 1.5 * dt {
-            remaining.max(0.0)
+            (remaining.max(0.0), dt)
         } else {
-            dt
+            (dt, dt)
         }
     }
 
@@ -488,7 +491,7 @@ impl Simulation {
         bodies: &mut BodyProvider,
     ) -> Result<StepReport, SimError> {
         let mut clock = Instant::now();
-        let dt = self.time_step(t_limit);
+        let (dt, _) = self.time_step(t_limit);
         let next = self.next_body_states(dt, bodies)?;
         let continuity = self.config.solver.density == DensityMethod::Continuity;
         self.kick(0.5 * dt, continuity);
@@ -684,7 +687,7 @@ impl Simulation {
             );
             lap(&mut clock, &mut self.timing.density);
         });
-        let dt = self.time_step(t_limit);
+        let (dt, free_dt) = self.time_step(t_limit);
         let next = self.next_body_states(dt, bodies)?;
         let walls = match &self.integrator {
             Integrator::Projection(solver) => solver.divergence_walls(),
@@ -750,8 +753,14 @@ impl Simulation {
                 }
             }
             // 2b. Density-invariant term (Asai et al. 2012): ∇·u* + α (ρ0 − ρ)/(ρ0 Δt),
-            // α/Δt = 1/τ when the scene gives a relaxation time τ.
-            let rate = self.config.pressure.density_relaxation_rate(dt);
+            // α/Δt = 1/τ when the scene gives a relaxation time τ. A step cut
+            // short to land on an output time or the end keeps the rate of a
+            // whole step: with α/Δt of its own Δt, a step of 10⁻⁴ in a run of
+            // 0.2 corrected the density 2 000 times as hard and blew up.
+            let rate = self
+                .config
+                .pressure
+                .density_relaxation_rate(dt.max(free_dt));
             if rate > 0.0 {
                 s.density.resize(n, 0.0);
                 operators::summation_density(&k, &self.cells, p, &mut s.density);
