@@ -292,6 +292,26 @@ fn a_step_cut_short_by_an_output_time_is_as_stable_as_a_whole_one() {
 }
 
 #[test]
+fn snapshots_at_the_start_or_listed_twice_are_drawn_once_without_a_step_of_zero_length() {
+    // Both used to ask for a step of length 0 (a non-finite pressure).
+    let out = temp_dir("snapshots");
+    let o = tisph()
+        .args(["run", "cavity_re100", "--quiet", "--standalone"])
+        .args(["--set", "resolution.dx=0.05", "--set", "time.end=0.2"])
+        .args(["--set", "output.snapshot_times=[0.0, 0.1, 0.1]"])
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let s = summary(&out);
+    assert!(o.status.success(), "{}", s["status"]);
+    for stem in ["t0000.000", "t0000.100"] {
+        assert!(out.join(format!("{stem}_speed.png")).exists(), "{stem}");
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
 fn a_run_into_an_earlier_runs_directory_names_the_files_it_did_not_write() {
     let out = temp_dir("stale");
     standalone_cavity(

@@ -192,6 +192,9 @@ impl FluidConfig {
     }
 }
 
+/// Most VTK frames a run writes (`output.vtk_interval` ≥ time.end / this).
+pub const MAX_VTK_FRAMES: f64 = 100_000.0;
+
 fn one() -> f64 {
     1.0
 }
@@ -749,6 +752,27 @@ impl SceneConfig {
             return bad(
                 "output.snapshot_times",
                 format!("every time must be a finite number ≥ 0, got {t}"),
+            );
+        }
+        let end = self.time.end;
+        if let Some(t) = self.output.snapshot_times.iter().find(|&&t| t > end) {
+            return bad(
+                "output.snapshot_times",
+                format!("{t} is after time.end = {end}: it would never be drawn"),
+            );
+        }
+        // Each VTK frame ends a step exactly at its time: a tiny interval cuts
+        // the run into as many steps, and writes as many files.
+        let vtk_frames = end / self.output.vtk_interval;
+        if self.output.vtk_interval > 0.0 && vtk_frames > MAX_VTK_FRAMES {
+            return bad(
+                "output.vtk_interval",
+                format!(
+                    "{} would write {vtk_frames:.0} frames over time.end = {end}, each ending a \
+                     step; at most {MAX_VTK_FRAMES} are written (an interval of at least {})",
+                    self.output.vtk_interval,
+                    end / MAX_VTK_FRAMES
+                ),
             );
         }
         if self.scene.trim().is_empty() {
@@ -1309,6 +1333,8 @@ end = 1.0
                 "domain.obstacles[0].size",
             ),
             ("scene=", "scene"),
+            ("output.snapshot_times=[0.5, 30.0]", "output.snapshot_times"),
+            ("output.vtk_interval=1e-9", "output.vtk_interval"),
         ] {
             let e = SceneConfig::from_toml(MINIMAL, "t.toml", &[set.to_string()])
                 .unwrap_err()

@@ -46,25 +46,37 @@ impl Output for Snapshots {
         self.times.get(self.next).copied()
     }
 
+    /// The snapshots at t = 0 (the start needs no step to reach them).
+    fn start(&mut self, run: &mut RunContext) -> Result<(), OutputError> {
+        self.take_due(run)
+    }
+
     fn after_step(&mut self, run: &mut RunContext, _step: &StepDone) -> Result<(), OutputError> {
-        if self
-            .times
-            .get(self.next)
-            .is_some_and(|&t| run.sim.time >= t - 1e-12)
-        {
-            self.next += 1;
-            if self.png {
-                let stem = format!("t{:08.3}", run.sim.time);
-                run.files.extend(write_pngs(run.sim, &self.out_dir, &stem)?);
-            }
-        }
-        Ok(())
+        self.take_due(run)
     }
 
     fn finish(&mut self, run: &mut RunContext, _summary: &mut Summary) -> Result<(), OutputError> {
         if run.finite && self.png {
             run.files
                 .extend(write_pngs(run.sim, &self.out_dir, "final")?);
+        }
+        Ok(())
+    }
+}
+
+impl Snapshots {
+    /// Draws the snapshot due now, once for every time it stands for (a time
+    /// listed twice, or at the start), and moves on past them all, so that
+    /// no step of zero length is asked for to reach a time already reached.
+    fn take_due(&mut self, run: &mut RunContext) -> Result<(), OutputError> {
+        let due = |t: &f64| run.sim.time >= t - 1e-12;
+        let before = self.next;
+        while self.times.get(self.next).is_some_and(due) {
+            self.next += 1;
+        }
+        if self.next > before && self.png {
+            let stem = format!("t{:08.3}", run.sim.time);
+            run.files.extend(write_pngs(run.sim, &self.out_dir, &stem)?);
         }
         Ok(())
     }
