@@ -266,6 +266,19 @@ fn standalone_cavity(out: &std::path::Path, set: &[&str]) {
     assert!(command.arg("--out").arg(out).status().unwrap().success());
 }
 
+/// A standalone run of `scene` with `sets` into `out` that must succeed; its summary.
+fn standalone_ok(scene: &str, sets: &[&str], out: &std::path::Path) -> serde_json::Value {
+    let mut command = tisph();
+    command.args(["run", scene, "--quiet", "--standalone"]);
+    for set in sets {
+        command.args(["--set", set]);
+    }
+    let o = command.arg("--out").arg(out).output().unwrap();
+    let s = summary(out);
+    assert!(o.status.success(), "{scene}: {}", s["status"]);
+    s
+}
+
 #[test]
 fn a_step_cut_short_by_an_output_time_is_as_stable_as_a_whole_one() {
     // Snapshots 10⁻⁴ apart in a run whose steps are about 0.2: the second is
@@ -273,20 +286,8 @@ fn a_step_cut_short_by_an_output_time_is_as_stable_as_a_whole_one() {
     // the density 2 000 times as hard as a whole step and blew up (fluid at
     // 43 U) until the cut step kept a whole step's rate.
     let out = temp_dir("short-step");
-    let o = tisph()
-        .args(["run", "moving_cylinder_re1000", "--quiet", "--standalone"])
-        .args([
-            "--set",
-            "time.end=0.6",
-            "--set",
-            "output.snapshot_times=[0.5, 0.5001]",
-        ])
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    let s = summary(&out);
-    assert!(o.status.success(), "{}", s["status"]);
+    let sets = ["time.end=0.6", "output.snapshot_times=[0.5, 0.5001]"];
+    let s = standalone_ok("moving_cylinder_re1000", &sets, &out);
     assert_eq!(s["status"], "ok");
     let _ = std::fs::remove_dir_all(&out);
 }
@@ -295,16 +296,12 @@ fn a_step_cut_short_by_an_output_time_is_as_stable_as_a_whole_one() {
 fn snapshots_at_the_start_or_listed_twice_are_drawn_once_without_a_step_of_zero_length() {
     // Both used to ask for a step of length 0 (a non-finite pressure).
     let out = temp_dir("snapshots");
-    let o = tisph()
-        .args(["run", "cavity_re100", "--quiet", "--standalone"])
-        .args(["--set", "resolution.dx=0.05", "--set", "time.end=0.2"])
-        .args(["--set", "output.snapshot_times=[0.0, 0.1, 0.1]"])
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    let s = summary(&out);
-    assert!(o.status.success(), "{}", s["status"]);
+    let sets = [
+        "resolution.dx=0.05",
+        "time.end=0.2",
+        "output.snapshot_times=[0.0, 0.1, 0.1]",
+    ];
+    standalone_ok("cavity_re100", &sets, &out);
     for stem in ["t0000.000", "t0000.100"] {
         assert!(out.join(format!("{stem}_speed.png")).exists(), "{stem}");
     }
