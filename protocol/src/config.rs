@@ -192,6 +192,9 @@ impl FluidConfig {
     }
 }
 
+/// Most steps the viscous time-step limit alone may ask of a run.
+pub const MAX_VISCOUS_STEPS: f64 = 1e7;
+
 /// Most VTK frames a run writes (`output.vtk_interval` ≥ time.end / this).
 pub const MAX_VTK_FRAMES: f64 = 100_000.0;
 
@@ -755,6 +758,24 @@ impl SceneConfig {
             );
         }
         let end = self.time.end;
+        // The explicit viscous term's limit alone fixes a least number of
+        // steps: Re = 10⁻⁶ on cylinder_oscillating needed 10⁹.
+        let h = self.solver.h_over_dx * self.resolution.dx;
+        let viscous_dt = self.solver.viscous_dt_factor * h * h / self.fluid.viscosity();
+        if end / viscous_dt > MAX_VISCOUS_STEPS {
+            return bad(
+                "fluid.reynolds",
+                format!(
+                    "{} makes ν = {:.3e}, and the viscous limit Δt ≤ {} h²/ν = {viscous_dt:.3e} \
+                     needs at least {:.3e} steps to time.end = {end} (more than {MAX_VISCOUS_STEPS:.0e}): \
+                     raise fluid.reynolds, coarsen resolution.dx or shorten time.end",
+                    self.fluid.reynolds,
+                    self.fluid.viscosity(),
+                    self.solver.viscous_dt_factor,
+                    end / viscous_dt
+                ),
+            );
+        }
         if let Some(t) = self.output.snapshot_times.iter().find(|&&t| t > end) {
             return bad(
                 "output.snapshot_times",
@@ -1335,6 +1356,7 @@ end = 1.0
             ("scene=", "scene"),
             ("output.snapshot_times=[0.5, 30.0]", "output.snapshot_times"),
             ("output.vtk_interval=1e-9", "output.vtk_interval"),
+            ("fluid.reynolds=1e-9", "fluid.reynolds"),
         ] {
             let e = SceneConfig::from_toml(MINIMAL, "t.toml", &[set.to_string()])
                 .unwrap_err()

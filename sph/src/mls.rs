@@ -605,7 +605,9 @@ pub fn fit_batch(
             count += 1;
         });
     }
-    let shared = (count > 0 && count <= SHARED_BANDS).then_some(&bands[..count]);
+    // Lazily: a radius reaching more rows than SHARED_BANDS (count above it)
+    // has no slice of them to take, and finds its rows target by target.
+    let shared = (count > 0 && count <= SHARED_BANDS).then(|| &bands[..count]);
     let mut sums = [MomentSums::default(); FIT_BATCH];
     for (s, &x) in sums.iter_mut().zip(targets) {
         *s = moments_over_particles(cells, pos, value, radius, x, shared);
@@ -868,6 +870,25 @@ pub(crate) mod tests {
             let (fit, single) = (fit.unwrap(), single.fit().unwrap());
             assert_eq!(fit.basis, single.basis, "at {x:?}");
             assert!((fit.value - single.value).abs() < 1e-12, "at {x:?}");
+        }
+    }
+
+    #[test]
+    fn a_radius_reaching_more_rows_than_a_batch_shares_is_fitted_target_by_target() {
+        // 20 cells' rows each side (41 > SHARED_BANDS): it used to slice
+        // beyond the shared rows and panic.
+        let mut rng = TestRng::new(9);
+        let mut pos: Vec<[f64; 2]> = (0..4000).map(|_| [rng.uniform(), rng.uniform()]).collect();
+        let mut cells = CellList::new([0.0, 0.0], [1.0, 1.0], 0.04, [None, None]);
+        let order = cells.sort_order(&pos).to_vec();
+        pos = order.iter().map(|&o| pos[o as usize]).collect();
+        let value: Vec<f64> = pos.iter().map(|p| 1.0 + p[0] - 2.0 * p[1]).collect();
+        let settings = MlsSettings::with_radius(0.4);
+        let targets = [[0.3, 0.5], [0.4, 0.5], [0.5, 0.5], [0.6, 0.5]];
+        let fits = fit_batch(&cells, &pos, &value, &settings, &targets);
+        for (x, fit) in targets.iter().zip(fits) {
+            let exact = 1.0 + x[0] - 2.0 * x[1];
+            assert!((fit.unwrap().value - exact).abs() < 1e-9, "at {x:?}");
         }
     }
 
