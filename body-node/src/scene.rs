@@ -39,13 +39,15 @@ impl SceneBodies {
     /// fluid's first lattice row lies), off the obstacles (by as much) and
     /// out of every other body, over the whole prescribed path: at
     /// [`PLACEMENT_TIMES`] times over [0, time.end] for a prescribed body, at
-    /// t = 0 for a free swimmer (its path is the fluid's to decide). An error
-    /// names the body, the time and where it is.
+    /// t = 0 for a free swimmer (its path is the fluid's to decide); and
+    /// that a prescribed body never moves faster than the fluid node lets the
+    /// fluid go (10 U). An error names the body, the time and where it is.
     pub fn check_placement(&self, config: &SceneConfig) -> Result<(), BodyError> {
         let d = &config.domain;
         let margin = 0.5 * config.resolution.dx;
         let walls = [!d.periodic_x, !d.periodic_y];
         let end = config.time.end;
+        let u = config.fluid.velocity_scale.max(config.max_wall_speed());
         let times = |body: &Body| -> Vec<f64> {
             if body.is_free() {
                 vec![0.0]
@@ -63,6 +65,26 @@ impl SceneBodies {
             for t in times(body) {
                 let state = body.state(t);
                 let outline = &state.surface.positions;
+                // The fluid node stops a run whose fluid is faster than 10 U:
+                // a body that moves faster would stop it at once.
+                let speed = state
+                    .surface
+                    .velocities
+                    .iter()
+                    .map(|v| v[0].hypot(v[1]))
+                    .fold(0.0, f64::max);
+                if !body.is_free() && speed > 10.0 * u {
+                    return Err(error(
+                        body,
+                        format!(
+                            "at t = {t:.6} its outline moves at {speed:.4e}, above the run's \
+                             limit on fluid speed 10 U = {:.4e} (U = fluid.velocity_scale, or \
+                             the fastest wall): slow its motion (amplitude, period, velocity) \
+                             or raise fluid.velocity_scale",
+                            10.0 * u
+                        ),
+                    ));
+                }
                 for axis in (0..2).filter(|&a| walls[a]) {
                     let (lo, hi) = outline
                         .iter()

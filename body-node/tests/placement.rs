@@ -47,6 +47,18 @@ fn a_body_outside_the_tank_or_across_a_wall_is_refused() {
 }
 
 #[test]
+fn a_body_faster_than_the_runs_speed_limit_is_refused() {
+    // A fish undulating a million times a second: 6e5 against 10 U = 10.
+    let e = check("fish_single", &["bodies.0.period=1e-6"]).unwrap_err();
+    assert!(
+        e.starts_with("body `fish`: ") && e.contains("10 U = 1.0000e1"),
+        "{e}"
+    );
+    let e = check("moving_cylinder_re1000", &["bodies.0.velocity=[5.0, 0.0]"]).unwrap_err();
+    assert!(e.contains("fluid.velocity_scale"), "{e}");
+}
+
+#[test]
 fn overlapping_bodies_and_bodies_in_obstacles_are_refused() {
     let e = check(
         "fish_pair",
