@@ -621,10 +621,14 @@ impl SceneConfig {
         config.validate(origin).map_err(|e| match e {
             ConfigError::Invalid { key, message, .. } if !overrides.is_empty() => {
                 let blamed = format!("{key}: {message} (scene {origin})");
-                blame_override(overrides, Some(&key), &blamed).unwrap_or(ConfigError::Invalid {
-                    path: origin.to_string(),
-                    key,
-                    message,
+                // No override sets this key, but one may have made it wrong
+                // (a spacing that leaves an obstacle below one spacing).
+                blame_override(overrides, Some(&key), &blamed).unwrap_or_else(|| {
+                    ConfigError::Invalid {
+                        path: format!("{origin} with --set {}", overrides.join(" --set ")),
+                        key,
+                        message,
+                    }
                 })
             }
             e => e,
@@ -1364,6 +1368,17 @@ end = 1.0
             assert!(e.contains(&format!("--set {set}: {key}:")), "{set}: {e}");
             assert!(e.contains("t.toml"), "{set}: {e}");
         }
+    }
+
+    #[test]
+    fn an_error_no_override_sets_names_the_overrides_that_may_have_caused_it() {
+        let e = SceneConfig::load_scene("cavity4_block_re2500", &["resolution.dx=0.25".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("with --set resolution.dx=0.25: domain.obstacles[0].size"),
+            "{e}"
+        );
     }
 
     #[test]
