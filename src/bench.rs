@@ -18,13 +18,13 @@ pub enum BenchCommand {
     /// standalone run, side by side: coupling.csv.
     Coupling {
         /// Fluid particle counts.
-        #[arg(long, value_delimiter = ',', default_value = "10000,40000")]
+        #[arg(long, value_delimiter = ',', default_value = "10000,40000", value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
         sizes: Vec<usize>,
         /// Simulated end time of each run.
         #[arg(long, default_value_t = 0.2)]
         end: f64,
         /// Runs per mode and size; the median is reported.
-        #[arg(long, default_value_t = 3)]
+        #[arg(long, default_value_t = 3, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
         repeats: usize,
         /// Output directory.
         #[arg(long, default_value = "out/coupling")]
@@ -53,16 +53,16 @@ pub enum BenchCommand {
     /// Particle-steps per second of the cavity step at several sizes.
     Step {
         /// Fluid particle counts (rounded to square lattices).
-        #[arg(long, value_delimiter = ',', default_value = "10000,40000,160000")]
+        #[arg(long, value_delimiter = ',', default_value = "10000,40000,160000", value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
         sizes: Vec<usize>,
         /// Schemes to measure.
         #[arg(long, value_delimiter = ',', default_value = "wcsph,isph-fem,isph-sph")]
         schemes: Vec<String>,
         /// Thread counts to compare.
-        #[arg(long, value_delimiter = ',', default_value = "1,2")]
+        #[arg(long, value_delimiter = ',', default_value = "1,2", value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
         threads: Vec<usize>,
         /// Repeats per measurement; the median is reported.
-        #[arg(long, default_value_t = 3)]
+        #[arg(long, default_value_t = 3, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
         repeats: usize,
         /// Output directory for bench_step.csv and bench_step.json.
         #[arg(long, default_value = "out/bench")]
@@ -112,7 +112,7 @@ pub fn run(command: BenchCommand) -> Result<ExitCode> {
             threads,
             repeats,
             out,
-        } => step(&sizes, &schemes, &threads, repeats.max(1), &out),
+        } => step(&sizes, &schemes, &threads, repeats, &out),
         BenchCommand::Pareto { quick, out } => pareto(quick, &out),
         BenchCommand::Stability { quick, out } => stability(quick, &out),
         BenchCommand::Coupling {
@@ -120,7 +120,7 @@ pub fn run(command: BenchCommand) -> Result<ExitCode> {
             end,
             repeats,
             out,
-        } => crate::coupling_bench::coupling(&sizes, end, repeats.max(1), &out),
+        } => crate::coupling_bench::coupling(&sizes, end, repeats, &out),
     }
 }
 

@@ -77,6 +77,10 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 /// Runs the sweep into `out`.
 pub fn coupling(sizes: &[usize], end: f64, repeats: usize, out: &Path) -> Result<ExitCode> {
+    if !(end.is_finite() && end > 0.0) {
+        eprintln!("error: --end {end}: must be a finite time > 0");
+        return Ok(ExitCode::from(2));
+    }
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let mut csv = String::from(
         "target,particles,mode,repeat,steps,wall_seconds,launch_seconds,cpu_seconds,round_trip_median_ms,round_trip_p90_ms,request_bytes,states_bytes\n",
