@@ -54,6 +54,7 @@ enum Command {
     },
     /// Run one node of a co-simulation as this process (what `tisph run`
     /// starts); the arguments are the node's own (`tisph node fluid --help`).
+    #[command(disable_help_flag = true)]
     Node {
         kind: NodeKind,
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]

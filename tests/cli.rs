@@ -280,6 +280,29 @@ fn standalone_ok(scene: &str, sets: &[&str], out: &std::path::Path) -> serde_jso
 }
 
 #[test]
+fn each_node_s_help_is_its_own() {
+    // `tisph node KIND --help` used to print the launcher's help for `node`.
+    for (kind, first) in [
+        ("fluid", "as the fluid node"),
+        ("body", "step requests with the body states"),
+        ("recorder", "into DIR/run.mcap"),
+        ("router", "a zenoh router"),
+    ] {
+        let o = tisph().args(["node", kind, "--help"]).output().unwrap();
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            o.status.success(),
+            "{kind}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(
+            text.lines().next().unwrap_or("").contains(first),
+            "{kind}: {text}"
+        );
+    }
+}
+
+#[test]
 fn a_step_cut_short_by_an_output_time_is_as_stable_as_a_whole_one() {
     // Snapshots 10⁻⁴ apart in a run whose steps are about 0.2: the second is
     // reached by a step of 10⁻⁴, which with the scene's fixed α corrected

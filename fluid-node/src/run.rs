@@ -540,8 +540,10 @@ mod tests {
 
     #[test]
     fn a_scene_too_large_for_the_memory_is_refused_naming_the_spacing() {
+        // A short end time: the viscous limit would refuse dx = 10⁻⁴ to t = 10.
         let at = |dx: &str| {
-            SceneConfig::load_scene("cavity_re100", &[format!("resolution.dx={dx}")]).unwrap()
+            let sets = [format!("resolution.dx={dx}"), "time.end=0.01".to_string()];
+            SceneConfig::load_scene("cavity_re100", &sets).unwrap()
         };
         // 10⁸ particles against 8 GB free; 400 particles fit anywhere.
         let e = check_memory(&at("0.0001"), Some(8e9))
