@@ -138,6 +138,12 @@ impl Body {
                 trailing_edge,
             } => {
                 at_least("length", length, 2.0, two_across)?;
+                at_least(
+                    "thickness",
+                    thickness * length,
+                    1.0,
+                    "the profile's greatest thickness t·c, one particle across at least",
+                )?;
                 let coefficients =
                     NacaCoefficients::load(trailing_edge).map_err(|error| BodyError::Data {
                         body: body(),
@@ -149,6 +155,7 @@ impl Body {
             }
             Shape::Leech { length, thickness } => {
                 at_least("length", length, 2.0, two_across)?;
+                at_least("thickness", thickness, 1.0, "one particle across at least")?;
                 let half = 0.5 * thickness;
                 (
                     Geometry::Slender(Profile::Constant { length, half }),
