@@ -182,13 +182,21 @@ impl Body {
                 motion @ (Motion::Fixed | Motion::Translating { .. } | Motion::Oscillating { .. }),
                 _,
             ) => Kinematics::Rigid(motion),
-            (Motion::Undulating(undulation), Geometry::Slender(profile)) => Kinematics::Undulating(
-                Midline::new(&undulation, profile.length()).map_err(|error| BodyError::Data {
-                    body: body(),
-                    field: "envelope",
-                    error,
-                })?,
-            ),
+            (Motion::Undulating(undulation), Geometry::Slender(profile)) => {
+                at_least(
+                    "wavelength",
+                    undulation.wavelength,
+                    4.0,
+                    "a body wave drawn by four particles at least",
+                )?;
+                Kinematics::Undulating(Midline::new(&undulation, profile.length()).map_err(
+                    |error| BodyError::Data {
+                        body: body(),
+                        field: "envelope",
+                        error,
+                    },
+                )?)
+            }
             (Motion::Undulating(_), Geometry::Disc { .. }) => {
                 return Err(BodyError::Config {
                     body: body(),

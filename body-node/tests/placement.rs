@@ -47,13 +47,16 @@ fn a_body_outside_the_tank_or_across_a_wall_is_refused() {
 }
 
 #[test]
-fn a_body_thinner_than_one_spacing_is_refused() {
+fn a_body_thinner_than_one_spacing_or_waving_finer_than_four_is_refused() {
     // The fish's greatest thickness 0.12 and the leech's 0.06 against dx.
     let e = check("fish_single", &["resolution.dx=0.25"]).unwrap_err();
     assert!(e.contains("thickness: 0.12 is below 1 dx = 0.25"), "{e}");
     let e = check("leech_single", &["resolution.dx=0.1"]).unwrap_err();
     assert!(e.contains("thickness: 0.06 is below 1 dx = 0.1"), "{e}");
     check("leech_single", &["resolution.dx=0.05"]).unwrap();
+    // A body wave shorter than four spacings is drawn by no particle.
+    let e = check("fish_single", &["bodies.0.wavelength=1e-6"]).unwrap_err();
+    assert!(e.contains("wavelength: 0.000001 is below 4 dx"), "{e}");
 }
 
 #[test]
