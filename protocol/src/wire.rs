@@ -545,7 +545,8 @@ fn cbor_reason(error: ciborium::de::Error<std::io::Error>) -> String {
 /// (`message.bodies[0].velocities[3][1]`), which the decoder does not say.
 /// Found by repair: the first value of the found type which, given the
 /// expected type instead, makes that error go away. None when the reason is
-/// no type error or no single value explains it.
+/// no type error, no single value explains it, or it is not among the
+/// values a bounded number of tries reaches.
 fn wrong_type_at<M: Message>(payload: &[u8], reason: &str) -> Option<String> {
     use ciborium::Value;
     let rest = reason.strip_prefix("invalid type: ")?;
@@ -584,7 +585,10 @@ fn wrong_type_at<M: Message>(payload: &[u8], reason: &str) -> Option<String> {
     let whole: Value = ciborium::from_reader(payload).ok()?;
     let mut paths = Vec::new();
     leaves(&whole, "", &mut Vec::new(), &is_found, &mut paths);
-    paths.into_iter().find_map(|(path, indices)| {
+    // Each try decodes the whole payload again: about 200 MB of decoding at
+    // most on this error path, whatever the payload (then no place is named).
+    let tries = (200_000_000 / payload.len().max(1)).clamp(8, 1000);
+    paths.into_iter().take(tries).find_map(|(path, indices)| {
         let mut repaired = whole.clone();
         let leaf = indices.iter().try_fold(&mut repaired, |v, &k| match v {
             Value::Array(items) => items.get_mut(k),
