@@ -436,7 +436,10 @@ fn a_malformed_body_message_is_rejected_and_counted() {
     let bus = bus_path.to_str().unwrap();
     let out = dir.to_str().unwrap();
     let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/fish_single.toml");
-    let run = ["--set", "resolution.dx=0.05", "--set", "time.end=0.3"];
+    // Long enough (49 steps, about 0.5 s alone) for the test's session to
+    // connect and publish after step 5 while the run still listens: at t =
+    // 0.3 (13 steps) the run ended first about once in 40 runs.
+    let run = ["--set", "resolution.dx=0.05", "--set", "time.end=1.0"];
     let mut body = node(
         "body",
         &[&[scene, "--run-id", "bad", "--bus-config", bus][..], &run].concat(),
@@ -483,7 +486,7 @@ fn a_malformed_body_message_is_rejected_and_counted() {
         .unwrap();
     let status = wait_within(&mut fluid, Duration::from_secs(120), "the fluid node");
     let err = stderr_of(&mut fluid);
-    assert!(status.success(), "{err}");
+    assert!(status.success(), "{status}: {err}");
     assert!(
         err.contains("rejected a payload on tisph/bad/step/bodies/bodies"),
         "{err}"
