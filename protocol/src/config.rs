@@ -192,6 +192,11 @@ impl FluidConfig {
     }
 }
 
+/// The name of the PNG snapshots at time `t`: `t0000.100` (`_speed.png` …).
+pub fn snapshot_stem(t: f64) -> String {
+    format!("t{t:08.3}")
+}
+
 /// Most steps the viscous time-step limit alone may ask of a run.
 pub const MAX_VISCOUS_STEPS: f64 = 1e7;
 
@@ -780,6 +785,27 @@ impl SceneConfig {
                 ),
             );
         }
+        // Snapshots are named by their time to 10⁻³ (`t0000.100_speed.png`).
+        let mut named: Vec<(String, f64)> = self
+            .output
+            .snapshot_times
+            .iter()
+            .map(|&t| (snapshot_stem(t), t))
+            .collect();
+        named.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+        if let Some(pair) = named
+            .windows(2)
+            .find(|w| w[0].0 == w[1].0 && w[0].1 != w[1].1)
+        {
+            return bad(
+                "output.snapshot_times",
+                format!(
+                    "{} and {} would both be drawn as {}_*.png (snapshots are named by their \
+                     time to 0.001): space them at least 0.001 apart",
+                    pair[0].1, pair[1].1, pair[0].0
+                ),
+            );
+        }
         if let Some(t) = self.output.snapshot_times.iter().find(|&&t| t > end) {
             return bad(
                 "output.snapshot_times",
@@ -1359,6 +1385,10 @@ end = 1.0
             ),
             ("scene=", "scene"),
             ("output.snapshot_times=[0.5, 30.0]", "output.snapshot_times"),
+            (
+                "output.snapshot_times=[0.1001, 0.1004]",
+                "output.snapshot_times",
+            ),
             ("output.vtk_interval=1e-9", "output.vtk_interval"),
             ("fluid.reynolds=1e-9", "fluid.reynolds"),
         ] {

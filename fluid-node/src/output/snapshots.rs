@@ -75,7 +75,7 @@ impl Snapshots {
             self.next += 1;
         }
         if self.next > before && self.png {
-            let stem = format!("t{:08.3}", run.sim.time);
+            let stem = protocol::config::snapshot_stem(run.sim.time);
             run.files.extend(write_pngs(run.sim, &self.out_dir, &stem)?);
         }
         Ok(())
