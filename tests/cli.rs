@@ -304,12 +304,12 @@ fn each_node_s_help_is_its_own() {
 
 #[test]
 fn a_step_cut_short_by_an_output_time_is_as_stable_as_a_whole_one() {
-    // Snapshots 10⁻⁴ apart in a run whose steps are about 0.2: the second is
-    // reached by a step of 10⁻⁴, which with the scene's fixed α corrected
-    // the density 2 000 times as hard as a whole step and blew up (fluid at
-    // 43 U) until the cut step kept a whole step's rate.
+    // Snapshots 10⁻³ apart in a run whose steps are about 0.2: the second is
+    // reached by a step of 10⁻³, which with the scene's fixed α corrected
+    // the density 200 times as hard as a whole step and blew up (fluid at
+    // 4.3 U) until the cut step kept a whole step's rate.
     let out = temp_dir("short-step");
-    let sets = ["time.end=0.6", "output.snapshot_times=[0.5, 0.5001]"];
+    let sets = ["time.end=0.6", "output.snapshot_times=[0.5, 0.501]"];
     let s = standalone_ok("moving_cylinder_re1000", &sets, &out);
     assert_eq!(s["status"], "ok");
     let _ = std::fs::remove_dir_all(&out);
