@@ -18,13 +18,13 @@ pub enum BenchCommand {
     /// standalone run, side by side: coupling.csv.
     Coupling {
         /// Fluid particle counts.
-        #[arg(long, value_delimiter = ',', default_value = "10000,40000", value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
+        #[arg(long, value_delimiter = ',', default_value = "10000,40000", value_parser = at_least_one())]
         sizes: Vec<usize>,
         /// Simulated end time of each run.
         #[arg(long, default_value_t = 0.2)]
         end: f64,
         /// Runs per mode and size; the median is reported.
-        #[arg(long, default_value_t = 3, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
+        #[arg(long, default_value_t = 3, value_parser = at_least_one())]
         repeats: usize,
         /// Output directory.
         #[arg(long, default_value = "out/coupling")]
@@ -53,16 +53,16 @@ pub enum BenchCommand {
     /// Particle-steps per second of the cavity step at several sizes.
     Step {
         /// Fluid particle counts (rounded to square lattices).
-        #[arg(long, value_delimiter = ',', default_value = "10000,40000,160000", value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
+        #[arg(long, value_delimiter = ',', default_value = "10000,40000,160000", value_parser = at_least_one())]
         sizes: Vec<usize>,
         /// Schemes to measure.
         #[arg(long, value_delimiter = ',', default_value = "wcsph,isph-fem,isph-sph")]
         schemes: Vec<String>,
         /// Thread counts to compare.
-        #[arg(long, value_delimiter = ',', default_value = "1,2", value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
+        #[arg(long, value_delimiter = ',', default_value = "1,2", value_parser = at_least_one())]
         threads: Vec<usize>,
         /// Repeats per measurement; the median is reported.
-        #[arg(long, default_value_t = 3, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
+        #[arg(long, default_value_t = 3, value_parser = at_least_one())]
         repeats: usize,
         /// Output directory for bench_step.csv and bench_step.json.
         #[arg(long, default_value = "out/bench")]
@@ -122,6 +122,12 @@ pub fn run(command: BenchCommand) -> Result<ExitCode> {
             out,
         } => crate::coupling_bench::coupling(&sizes, end, repeats, &out),
     }
+}
+
+/// A count given on the command line: 1 or more (0 sizes, threads or
+/// repeats would measure nothing, or never end).
+fn at_least_one() -> clap::builder::RangedU64ValueParser<usize> {
+    clap::builder::RangedU64ValueParser::new().range(1..)
 }
 
 /// The cavity scene at `n` fluid particles with `scheme`.

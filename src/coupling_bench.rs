@@ -53,7 +53,7 @@ fn run_once(dir: &Path, dx: f64, end: f64, standalone: bool) -> Result<Row> {
     if !status.success() {
         bail!("tisph run fish_single (dx {dx}) failed: {status}");
     }
-    let text = std::fs::read_to_string(dir.join("summary.json"))?;
+    let text = std::fs::read_to_string(dir.join(fluid_node::run::SUMMARY_FILE))?;
     let s: serde_json::Value = serde_json::from_str(&text)?;
     let f = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
     let c = &s["coupling"];

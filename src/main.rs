@@ -228,7 +228,7 @@ fn bar_progress(bar: &ProgressBar) -> impl FnMut(&Progress) + '_ {
 
 /// The one-paragraph result of a run, from its summary.json.
 fn report(out: &Path) {
-    let path = out.join("summary.json");
+    let path = out.join(fluid_node::run::SUMMARY_FILE);
     let Ok(text) = std::fs::read_to_string(&path) else {
         eprintln!("no summary was written ({} is missing)", path.display());
         return;

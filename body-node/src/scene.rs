@@ -6,7 +6,7 @@
 use crate::body::Body;
 use crate::error::BodyError;
 use crate::free::FluidAround;
-use protocol::config::SceneConfig;
+use protocol::config::{MAX_SPEED_OVER_U, SceneConfig};
 use protocol::wire::{BodyStates, Header, RunId, StepRequest};
 
 /// How many intervals of [0, time.end] [`SceneBodies::check_placement`]
@@ -47,7 +47,7 @@ impl SceneBodies {
         let margin = 0.5 * config.resolution.dx;
         let walls = [!d.periodic_x, !d.periodic_y];
         let end = config.time.end;
-        let u = config.fluid.velocity_scale.max(config.max_wall_speed());
+        let speed_limit = MAX_SPEED_OVER_U * config.velocity_scale();
         let times = |body: &Body| -> Vec<f64> {
             if body.is_free() {
                 vec![0.0]
@@ -73,15 +73,14 @@ impl SceneBodies {
                     .iter()
                     .map(|v| v[0].hypot(v[1]))
                     .fold(0.0, f64::max);
-                if !body.is_free() && speed > 10.0 * u {
+                if !body.is_free() && speed > speed_limit {
                     return Err(error(
                         body,
                         format!(
                             "at t = {t:.6} its outline moves at {speed:.4e}, above the run's \
-                             limit on fluid speed 10 U = {:.4e} (U = fluid.velocity_scale, or \
-                             the fastest wall): slow its motion (amplitude, period, velocity) \
-                             or raise fluid.velocity_scale",
-                            10.0 * u
+                             limit on fluid speed {MAX_SPEED_OVER_U} U = {speed_limit:.4e} (U = \
+                             fluid.velocity_scale, or the fastest wall): slow its motion \
+                             (amplitude, period, velocity) or raise fluid.velocity_scale"
                         ),
                     ));
                 }

@@ -163,7 +163,7 @@ pub fn run_scene(
 /// be all that is left of that run, but an old frame or chart beside the new
 /// ones would pass for this run's.
 fn stale_files(out_dir: &Path, started: SystemTime, outputs: &[String]) -> Option<String> {
-    let ours = [recorder::FILE_NAME, "summary.json", protocol::bus::BUS_FILE];
+    let ours = [recorder::FILE_NAME, SUMMARY_FILE, protocol::bus::BUS_FILE];
     let mut stale: Vec<String> = std::fs::read_dir(out_dir)
         .ok()?
         .filter_map(|entry| {
@@ -195,9 +195,12 @@ fn stale_files(out_dir: &Path, started: SystemTime, outputs: &[String]) -> Optio
     ))
 }
 
-/// `summary.json` in `out_dir`.
+/// The run's summary in its output directory.
+pub const SUMMARY_FILE: &str = "summary.json";
+
+/// [`SUMMARY_FILE`] in `out_dir`.
 fn write_summary(out_dir: &Path, summary: &Summary) -> Result<()> {
-    let path = out_dir.join("summary.json");
+    let path = out_dir.join(SUMMARY_FILE);
     std::fs::write(&path, serde_json::to_string_pretty(summary)? + "\n")
         .with_context(|| format!("writing {}", path.display()))
 }

@@ -197,6 +197,10 @@ pub fn snapshot_stem(t: f64) -> String {
     format!("t{t:08.3}")
 }
 
+/// The fastest fluid a run goes on with, over the scene's U
+/// ([`SceneConfig::velocity_scale`]): beyond it the run has blown up.
+pub const MAX_SPEED_OVER_U: f64 = 10.0;
+
 /// Most steps the viscous time-step limit alone may ask of a run.
 pub const MAX_VISCOUS_STEPS: f64 = 1e7;
 
@@ -769,8 +773,7 @@ impl SceneConfig {
         let end = self.time.end;
         // The explicit viscous term's limit alone fixes a least number of
         // steps: Re = 10⁻⁶ on cylinder_oscillating needed 10⁹.
-        let h = self.solver.h_over_dx * self.resolution.dx;
-        let viscous_dt = self.solver.viscous_dt_factor * h * h / self.fluid.viscosity();
+        let viscous_dt = self.viscous_dt_limit();
         if end / viscous_dt > MAX_VISCOUS_STEPS {
             return bad(
                 "fluid.reynolds",
@@ -1003,6 +1006,19 @@ impl SceneConfig {
             );
         }
         Ok(())
+    }
+
+    /// U of the scene: the larger of `fluid.velocity_scale` and the fastest
+    /// wall; a run stops when its fluid is faster than [`MAX_SPEED_OVER_U`] U.
+    pub fn velocity_scale(&self) -> f64 {
+        self.fluid.velocity_scale.max(self.max_wall_speed())
+    }
+
+    /// The explicit viscous term's limit on Δt: `viscous_dt_factor` h²/ν,
+    /// h = `h_over_dx` dx.
+    pub fn viscous_dt_limit(&self) -> f64 {
+        let h = self.solver.h_over_dx * self.resolution.dx;
+        self.solver.viscous_dt_factor * h * h / self.fluid.viscosity()
     }
 
     /// Speed of the fastest wall, the velocity the walls impose.

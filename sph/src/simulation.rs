@@ -19,7 +19,9 @@ use crate::start::{self, StartRelaxation};
 use crate::timing::{PhaseTimes, lap};
 use crate::wcsph::{self, Tait};
 use crate::with_kernel;
-use protocol::config::{DensityMethod, InitialFlow, PassSolver, SceneConfig, Scheme, WallVelocity};
+use protocol::config::{
+    DensityMethod, InitialFlow, MAX_SPEED_OVER_U, PassSolver, SceneConfig, Scheme, WallVelocity,
+};
 use protocol::state::BodyState;
 use rayon::prelude::*;
 use sha2::{Digest, Sha256};
@@ -310,13 +312,13 @@ impl Simulation {
         self.steps += 1;
         self.last_penetrations = self.penetrations();
         self.max_penetrations = self.max_penetrations.max(self.last_penetrations);
-        let limit = 10.0 * self.velocity_scale();
+        let limit = MAX_SPEED_OVER_U * self.velocity_scale();
         if !report.max_speed.is_finite() || report.max_speed > limit {
             return Err(SimError::BlowUp {
                 time: self.time,
                 step: self.steps,
                 what: format!(
-                    "max fluid speed {:.4e} (limit 10 U = {limit:.4e})",
+                    "max fluid speed {:.4e} (limit {MAX_SPEED_OVER_U} U = {limit:.4e})",
                     report.max_speed
                 ),
             });
@@ -326,10 +328,7 @@ impl Simulation {
 
     /// U of the scene: the larger of the configured scale and the fastest wall.
     pub fn velocity_scale(&self) -> f64 {
-        self.config
-            .fluid
-            .velocity_scale
-            .max(self.config.max_wall_speed())
+        self.config.velocity_scale()
     }
 
     /// Largest fluid speed.
@@ -389,7 +388,7 @@ impl Simulation {
         } else {
             self.velocity_scale()
         };
-        let mut dt = (s.cfl * h / u_ref).min(s.viscous_dt_factor * h * h / self.nu);
+        let mut dt = (s.cfl * h / u_ref).min(self.config.viscous_dt_limit());
         let a_max = self.max_acceleration();
         if a_max > 0.0 {
             dt = dt.min(s.force_dt_factor * (h / a_max).sqrt());
