@@ -1,7 +1,8 @@
 //! The force on a body against references, on small, fast versions of the
 //! scenes (the release `tisph` binary, standalone): the oscillating
-//! cylinder's added mass against potential flow in its tank, and the body
-//! passes' state independent of the thread count.
+//! cylinder's added mass against potential flow in its tank, the body
+//! passes' state independent of the thread count, and what the sequential
+//! passes report of their convergence.
 
 mod common;
 
@@ -80,4 +81,30 @@ fn the_body_passes_give_the_same_state_on_one_and_two_threads() {
         s["final_state_hash"].as_str().unwrap().to_string()
     };
     assert_eq!(hash("1"), hash("2"));
+}
+
+#[test]
+fn the_sequential_passes_report_what_their_last_pass_still_corrected() {
+    // The translating cylinder at dx = R/5 to t = 4 (7 steps). Measured: the
+    // last of 2 passes corrects 0.61 of what the first did (median), the
+    // last of 8 0.49: the iteration contracts, slowly (README, Bodies in
+    // the step).
+    let median = |passes: &str| {
+        let s = run(
+            "moving_cylinder_re1000",
+            &format!("forces_sequential_{passes}"),
+            &[
+                "resolution.dx=0.2",
+                "time.end=4",
+                &format!("pressure.body_passes={passes}"),
+            ],
+        );
+        let passes_left = &s["body_passes"];
+        println!("{passes_left}");
+        assert_eq!(passes_left["evaluations"].to_string(), passes);
+        number(passes_left, "median")
+    };
+    let (two, eight) = (median("2"), median("8"));
+    assert!(two > 0.0 && two < 1.0, "{two}");
+    assert!(eight < two, "8 passes leave {eight}, 2 leave {two}");
 }

@@ -118,6 +118,11 @@ impl Particles {
         gather(&mut self.id, order, &mut b.id);
     }
 
+    /// Whether each particle is a fluid particle.
+    pub fn fluid_mask(&self) -> Vec<bool> {
+        self.kind.iter().map(|k| *k == Kind::Fluid).collect()
+    }
+
     /// Indices of the particles in id order.
     pub fn id_order(&self) -> Vec<usize> {
         let mut order = vec![0usize; self.len()];

@@ -74,7 +74,9 @@ pub struct Simulation {
     pub wall_reflections: u64,
     /// Renormalisation fallbacks to the identity, summed over the run.
     pub renorm_fallbacks: u64,
-    /// What each step's body passes left: ‖F(q)‖/‖F(0)‖ of their GMRES.
+    /// What each step's body passes left, over the first pass's correction
+    /// ‖F(0)‖: ‖F(q)‖ of their GMRES, or the correction the last sequential
+    /// pass made (about what one more would make).
     pub pass_residuals: Vec<f64>,
     /// Largest number of fluid particles found inside a wall, obstacle or body after any step.
     pub max_penetrations: usize,
@@ -976,12 +978,7 @@ impl Simulation {
     ) -> Result<(), SimError> {
         let rho0 = self.config.fluid.density;
         let u0 = self.particles.vel.clone();
-        let fluid: Vec<bool> = self
-            .particles
-            .kind
-            .iter()
-            .map(|k| *k == Kind::Fluid)
-            .collect();
+        let fluid = self.particles.fluid_mask();
         let dot = |a: &[[f64; 2]], b: &[[f64; 2]]| fluid_dot(a, b, &fluid);
         // ∇p and p of each evaluation, in order.
         let mut grads: Vec<Vec<[f64; 2]>> = Vec::new();
@@ -1043,15 +1040,24 @@ impl Simulation {
         region: &[[[f64; 2]; 2]],
     ) -> Result<(), SimError> {
         let rho0 = self.config.fluid.density;
+        let fluid = self.particles.fluid_mask();
+        // ‖correction‖ of the first pass and of the last.
+        let (mut first, mut last) = (None, 0.0);
         for _ in 0..self.config.pressure.body_passes {
             let (grad, pressure) = self.pass_evaluation(dt, walls, region, None)?;
             let clock = &mut Instant::now();
+            last = fluid_dot(&grad, &grad, &fluid).sqrt();
+            first.get_or_insert(last);
             let p = &mut self.particles;
             p.p.par_iter_mut()
                 .zip(&pressure)
                 .for_each(|(total, pass)| *total += pass);
             correct_fluid(p, None, &grad, &self.scratch.u_old, dt, rho0);
             lap(clock, &mut self.timing.integration);
+        }
+        if let Some(first) = first {
+            self.pass_residuals
+                .push(if first > 0.0 { last / first } else { 0.0 });
         }
         if let Integrator::Projection(solver) = &mut self.integrator {
             solver.add_passes(&vec![1.0; self.config.pressure.body_passes]);
