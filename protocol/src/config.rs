@@ -477,6 +477,11 @@ pub struct InitialConfig {
     pub body_relaxation: usize,
 }
 
+/// The most evaluations `pressure.body_passes` takes (32 sequential passes
+/// at dx = 0.1 cost 4 times the 4 of `moving_cylinder_re1000`, and their
+/// drag still moves: README, Forces on a body).
+pub const MAX_BODY_PASSES: usize = 32;
+
 /// The most iterations `initial.body_relaxation` takes.
 pub const MAX_BODY_RELAXATION: usize = 10_000;
 
@@ -912,11 +917,11 @@ impl SceneConfig {
                 ),
             );
         }
-        if self.pressure.body_passes > 8 {
+        if self.pressure.body_passes > MAX_BODY_PASSES {
             return bad(
                 "pressure.body_passes",
                 format!(
-                    "at most 8 (each costs a p2g near the bodies and a solve), got {}",
+                    "at most {MAX_BODY_PASSES} (each costs a p2g near the bodies and a solve), got {}",
                     self.pressure.body_passes
                 ),
             );
@@ -1251,6 +1256,20 @@ end = 1.0
         );
         let e = with("initial.body_relaxation=-1").unwrap_err().to_string();
         assert!(e.contains("initial.body_relaxation"), "{e}");
+    }
+
+    #[test]
+    fn body_passes_are_bounded() {
+        let with = |set: &str| SceneConfig::from_toml(MINIMAL, "t.toml", &[set.to_string()]);
+        let most = format!("pressure.body_passes={MAX_BODY_PASSES}");
+        assert_eq!(with(&most).unwrap().pressure.body_passes, MAX_BODY_PASSES);
+        let e = with(&format!("pressure.body_passes={}", MAX_BODY_PASSES + 1))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("pressure.body_passes") && e.contains("at most 32"),
+            "{e}"
+        );
     }
 
     #[test]
