@@ -316,6 +316,20 @@ fn a_step_cut_short_by_an_output_time_is_as_stable_as_a_whole_one() {
 }
 
 #[test]
+fn a_fixed_density_term_at_a_viscous_step_is_as_stable_as_at_an_advective_one() {
+    // At Re 0.3 the viscous limit sets a step of 0.005, a fifth of the
+    // shortest advective step C h/(10 U) = 0.026: with α per that step the
+    // density term threw the fluid to 16 U at step 1, until a fixed α took
+    // its rate from the advective step.
+    let out = temp_dir("viscous-step");
+    let sets = ["fluid.reynolds=0.3", "resolution.dx=0.2", "time.end=0.05"];
+    let s = standalone_ok("cylinder_oscillating", &sets, &out);
+    assert_eq!(s["status"], "ok");
+    assert_eq!(s["density_rate_floored_steps"], s["steps"], "{s}");
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
 fn snapshots_at_the_start_or_listed_twice_are_drawn_once_without_a_step_of_zero_length() {
     // Both used to ask for a step of length 0 (a non-finite pressure).
     let out = temp_dir("snapshots");

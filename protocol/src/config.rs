@@ -1019,6 +1019,15 @@ impl SceneConfig {
         self.fluid.velocity_scale.max(self.max_wall_speed())
     }
 
+    /// The shortest step the advective limit gives a run that has not blown
+    /// up: `cfl` h/(10 U), its fluid, walls and bodies being slower than
+    /// [`MAX_SPEED_OVER_U`] U. A shorter step is set by the viscous or the
+    /// force limit, `time.dt_max` or an output time.
+    pub fn shortest_advective_dt(&self) -> f64 {
+        let h = self.solver.h_over_dx * self.resolution.dx;
+        self.solver.cfl * h / (MAX_SPEED_OVER_U * self.velocity_scale())
+    }
+
     /// The explicit viscous term's limit on Δt: `viscous_dt_factor` h²/ν,
     /// h = `h_over_dx` dx.
     pub fn viscous_dt_limit(&self) -> f64 {

@@ -74,6 +74,9 @@ pub struct Simulation {
     pub wall_reflections: u64,
     /// Renormalisation fallbacks to the identity, summed over the run.
     pub renorm_fallbacks: u64,
+    /// Steps whose fixed α took its rate from the shortest advective step
+    /// ([`SceneConfig::shortest_advective_dt`]), not from their own Δt.
+    pub density_rate_floored: u64,
     /// What each step's body passes left, over the first pass's correction
     /// ‖F(0)‖: ‖F(q)‖ of their GMRES, or the correction the last sequential
     /// pass made (about what one more would make).
@@ -234,6 +237,7 @@ impl Simulation {
             timing: PhaseTimes::default(),
             wall_reflections: 0,
             renorm_fallbacks: 0,
+            density_rate_floored: 0,
             pass_residuals: Vec::new(),
             max_penetrations: 0,
             last_penetrations: 0,
@@ -757,11 +761,18 @@ impl Simulation {
             // α/Δt = 1/τ when the scene gives a relaxation time τ. A step cut
             // short to land on an output time or the end keeps the rate of a
             // whole step: with α/Δt of its own Δt, a step of 10⁻⁴ in a run of
-            // 0.2 corrected the density 2 000 times as hard and blew up.
+            // 0.2 corrected the density 2 000 times as hard and blew up. Nor
+            // is α taken per step shorter than any advective step (a viscous
+            // or force limit's): at Re 0.3 the oscillating cylinder's step of
+            // 0.0013 threw its fluid to 31 U at step 1.
+            let floor = self.config.shortest_advective_dt();
+            if dt.max(free_dt) < floor && self.config.pressure.density_relaxation_time == 0.0 {
+                self.density_rate_floored += 1;
+            }
             let rate = self
                 .config
                 .pressure
-                .density_relaxation_rate(dt.max(free_dt));
+                .density_relaxation_rate(dt.max(free_dt).max(floor));
             if rate > 0.0 {
                 s.density.resize(n, 0.0);
                 operators::summation_density(&k, &self.cells, p, &mut s.density);

@@ -41,6 +41,9 @@ pub struct Summary {
     pub wall_reflections: u64,
     /// Renormalisation tensors that fell back to the identity, over the run.
     pub renormalisation_fallbacks: u64,
+    /// Steps shorter than the shortest advective step whose fixed α took
+    /// its rate from that step (README, The method), over the run.
+    pub density_rate_floored_steps: u64,
     /// RMS of C − 1, C = Σ V W the kernel concentration, at the end (2e-4 on a lattice).
     pub disorder: f64,
     pub final_state_hash: String,
@@ -314,6 +317,7 @@ impl Summary {
             start: None,
             wall_reflections: 0,
             renormalisation_fallbacks: 0,
+            density_rate_floored_steps: 0,
             disorder: f64::NAN,
             final_state_hash: String::new(),
             status: "ok".to_string(),
@@ -375,6 +379,7 @@ impl Summary {
         self.start = sim.start_relaxation;
         self.wall_reflections = sim.wall_reflections;
         self.renormalisation_fallbacks = sim.renorm_fallbacks;
+        self.density_rate_floored_steps = sim.density_rate_floored;
         self.final_state_hash = sim.state_hash();
         self.pressure = sim.pressure_stats();
         self.sound_speed = sim.sound_speed();
