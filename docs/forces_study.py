@@ -300,6 +300,13 @@ def main():
     print_tables(rows)
 
 
+def percent(row, key, spec):
+    """A fraction of the row as a percentage, or – when the run has none
+    (a blow-up before the window)."""
+    value = row.get(key)
+    return "–" if value is None else f"{100 * value:{spec}} %"
+
+
 def cell(row, key, digits=3):
     value = row.get(key)
     if value is None:
@@ -318,7 +325,7 @@ def print_tables(rows):
         if r["scene"] != "cylinder_oscillating":
             continue
         print(f"| {label} | {r['sets'] or 'defaults'} | {r['dx']} | {r['particles']} | {r['steps']} | "
-              f"{r['cpu_s']} | {cell(r, 'ca')} | {100 * r['ca_relative_error']:+.1f} % | "
+              f"{r['cpu_s']} | {cell(r, 'ca')} | {percent(r, 'ca_relative_error', '+.1f')} | "
               f"{cell(r, 'r_squared')} | {cell(r, 'residual_rms')} | {cell(r, 'model_amplitude')} | "
               f"{cell(r, 'max_step_jump')} | {cell(r, 'pass_residual_median')} |")
     print("\n| case | settings | dx | particles | steps | CPU s | mean C_D, t_R 1–5 | mean rel. error vs K&L | scatter | start impulse, step 1 / steps 1–5 |")
@@ -328,7 +335,7 @@ def print_tables(rows):
             continue
         print(f"| {label} | {r['sets'] or 'defaults'} | {r['dx']} | {r['particles']} | {r['steps']} | "
               f"{r['cpu_s']} | {cell(r, 'cd_mean_t_r_1_5')} | "
-              f"{100 * r['mean_relative_error_t_r_1_5']:.1f} % | {cell(r, 'scatter_about_running_mean')} | "
+              f"{percent(r, 'mean_relative_error_t_r_1_5', '.1f')} | {cell(r, 'scatter_about_running_mean')} | "
               f"{cell(r, 'start_impulse_step_1', 2)} / {cell(r, 'start_impulse_steps_1_5', 2)} |")
     print("\n| case | settings | dx | steps | CPU s | status | force noise |")
     print("|---|---|---|---|---|---|---|")
