@@ -2,8 +2,10 @@
 """The scatter of C_D about its running mean (summary.json
 `scatter_about_running_mean`: the RMS of C_D about its mean over t_R ± 1/2,
 for t_R >= 1, over the mean) of Koumoutsakos & Leonard's own curves in
-data/, over t_R in [1, 5]: what a started cylinder's physical drag history
-gives on the measure, the floor a run's noise is read against.
+data/, over t_R from 1 to 4 (where `moving_cylinder_re1000` ends) and to
+6 (where `cylinder_start` ends; a run's figure takes every t_R >= 1 it
+reaches): what a started cylinder's physical drag history gives on the
+measure, the floor a run's noise is read against.
 
     python3 docs/reference_scatter.py
 
@@ -17,7 +19,8 @@ import csv
 from pathlib import Path
 
 DATA = Path(__file__).resolve().parent.parent / "data"
-WINDOW = (1.0, 5.0)
+START = 1.0
+ENDS = (4.0, 6.0)
 STEP = 0.01
 
 
@@ -30,7 +33,7 @@ def curve(reynolds):
     return [(float(r[t]), float(r[cd])) for r in rows[1:]]
 
 
-def scatter(points):
+def scatter(points, end):
     times = [p[0] for p in points]
 
     def at(t):
@@ -38,9 +41,9 @@ def scatter(points):
         (t0, c0), (t1, c1) = points[i - 1], points[i]
         return c0 + (c1 - c0) * (t - t0) / (t1 - t0)
 
-    end = min(WINDOW[1], times[-1])
-    count = int(round((end - WINDOW[0]) / STEP)) + 1
-    samples = [(WINDOW[0] + k * STEP, at(WINDOW[0] + k * STEP)) for k in range(count)]
+    end = min(end, times[-1])
+    count = int(round((end - START) / STEP)) + 1
+    samples = [(START + k * STEP, at(START + k * STEP)) for k in range(count)]
     mean = sum(c for _, c in samples) / len(samples)
     deviations = 0.0
     for t, c in samples:
@@ -50,11 +53,15 @@ def scatter(points):
 
 
 def main():
-    print("| Re | t_R covered | scatter about the running mean |")
-    print("|---|---|---|")
+    print("| Re | " + " | ".join(f"t_R 1–{e:g}" for e in ENDS) + " |")
+    print("|---|" + "---|" * len(ENDS))
     for reynolds in (40, 550, 3000, 9500):
-        value, end = scatter(curve(reynolds))
-        print(f"| {reynolds} | 1–{end:.2f} | {100 * value:.2f} % |")
+        points = curve(reynolds)
+        cells = []
+        for end in ENDS:
+            value, reached = scatter(points, end)
+            cells.append(f"{100 * value:.2f} %" + ("" if reached == end else f" (to {reached:.2f})"))
+        print(f"| {reynolds} | " + " | ".join(cells) + " |")
 
 
 if __name__ == "__main__":

@@ -326,6 +326,10 @@ fn a_fixed_density_term_at_a_viscous_step_is_as_stable_as_at_an_advective_one() 
     let s = standalone_ok("cylinder_oscillating", &sets, &out);
     assert_eq!(s["status"], "ok");
     assert_eq!(s["density_rate_floored_steps"], s["steps"], "{s}");
+    // Without the term there is no rate to floor.
+    let off = [&sets[..], &["pressure.density_relaxation=0"]].concat();
+    let s = standalone_ok("cylinder_oscillating", &off, &out);
+    assert_eq!(s["density_rate_floored_steps"], 0, "{s}");
     let _ = std::fs::remove_dir_all(&out);
 }
 

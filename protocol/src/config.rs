@@ -1275,8 +1275,9 @@ end = 1.0
         let e = with(&format!("pressure.body_passes={}", MAX_BODY_PASSES + 1))
             .unwrap_err()
             .to_string();
+        let most = format!("at most {MAX_BODY_PASSES}");
         assert!(
-            e.contains("pressure.body_passes") && e.contains("at most 32"),
+            e.contains("pressure.body_passes") && e.contains(&most),
             "{e}"
         );
     }

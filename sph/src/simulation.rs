@@ -79,7 +79,7 @@ pub struct Simulation {
     pub density_rate_floored: u64,
     /// What each step's body passes left, over the first pass's correction
     /// ‖F(0)‖: ‖F(q)‖ of their GMRES, or the correction the last sequential
-    /// pass made (about what one more would make).
+    /// pass made (1 with one pass).
     pub pass_residuals: Vec<f64>,
     /// Largest number of fluid particles found inside a wall, obstacle or body after any step.
     pub max_penetrations: usize,
@@ -766,7 +766,9 @@ impl Simulation {
             // or force limit's): at Re 0.3 the oscillating cylinder's step of
             // 0.0013 threw its fluid to 31 U at step 1.
             let floor = self.config.shortest_advective_dt();
-            if dt.max(free_dt) < floor && self.config.pressure.density_relaxation_time == 0.0 {
+            let fixed_alpha = self.config.pressure.density_relaxation_time == 0.0
+                && self.config.pressure.density_relaxation > 0.0;
+            if fixed_alpha && dt.max(free_dt) < floor {
                 self.density_rate_floored += 1;
             }
             let rate = self

@@ -158,8 +158,8 @@ pub struct ParticleCounts {
 }
 
 /// ‖F(q)‖/‖F(0)‖ of each step's body passes: the velocity correction one
-/// more pass would make (GMRES), or the last pass made (sequential), over
-/// the one the first pass made.
+/// more pass would make (GMRES), or the one the last pass made (sequential:
+/// 1 with one pass), over the one the first pass made.
 #[derive(Debug, Clone, Serialize)]
 pub struct PassResiduals {
     /// Pass evaluations per step.
