@@ -172,6 +172,8 @@ CASES = [
      ["resolution.dx=0.025", "pressure.body_passes=0"], True),
     ("moving_cylinder_a0.15_dx0.02_p0", "moving_cylinder_re1000",
      ["resolution.dx=0.02", "pressure.body_passes=0"], True),
+    ("moving_cylinder_a0.15_dx0.0125_p0", "moving_cylinder_re1000",
+     ["resolution.dx=0.0125", "pressure.body_passes=0"], True),
     ("moving_cylinder_a0.15_dx0.04_p0_cfl0.125", "moving_cylinder_re1000",
      ["resolution.dx=0.04", "pressure.body_passes=0", "solver.cfl=0.125"], True),
     ("moving_cylinder_a0.15_dx0.04_p0_A1", "moving_cylinder_re1000",
