@@ -194,6 +194,8 @@ CASES = [
      ["resolution.dx=0.04", "pressure.body_passes=0", "pressure.element_size_over_dx=3"], True),
     ("moving_cylinder_a0.15_dx0.02_p0_mls4", "moving_cylinder_re1000",
      ["resolution.dx=0.02", "pressure.body_passes=0", "pressure.mls_radius_over_dx=4"], True),
+    ("moving_cylinder_a0.15_dx0.0125_p0_mls4", "moving_cylinder_re1000",
+     ["resolution.dx=0.0125", "pressure.body_passes=0", "pressure.mls_radius_over_dx=4"], True),
     ("moving_cylinder_a0.075_dx0.04_p0", "moving_cylinder_re1000",
      ["resolution.dx=0.04", "pressure.body_passes=0", "pressure.density_relaxation=0.075"], True),
     ("moving_cylinder_a0_dx0.04_p0", "moving_cylinder_re1000",
