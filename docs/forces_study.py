@@ -32,6 +32,8 @@ NO_TAU = ["pressure.density_relaxation_time=0"]
 ALPHA = NO_TAU + ["pressure.density_relaxation=0.3"]
 # cylinder_start at D/20, its default before it moved to D/50.
 D20 = ["resolution.dx=0.05"]
+# moving_cylinder_re1000 at R/25 without the body passes.
+R25_P0 = ["resolution.dx=0.04", "pressure.body_passes=0"]
 # moving_cylinder_re1000 with the α = 0.3 it had before its default became 0.15.
 MOVING_A03 = ["pressure.density_relaxation=0.3"]
 CASES = [
@@ -163,7 +165,7 @@ CASES = [
     ("moving_cylinder_a0.15_dx0.05_p0", "moving_cylinder_re1000",
      ["resolution.dx=0.05", "pressure.body_passes=0"], True),
     ("moving_cylinder_a0.15_dx0.04_p0", "moving_cylinder_re1000",
-     ["resolution.dx=0.04", "pressure.body_passes=0"], True),
+     R25_P0, True),
     ("moving_cylinder_a0.15_dx0.04_p1", "moving_cylinder_re1000",
      ["resolution.dx=0.04", "pressure.body_passes=1"], True),
     ("moving_cylinder_a0.15_dx0.04_p2", "moving_cylinder_re1000",
@@ -175,31 +177,31 @@ CASES = [
     ("moving_cylinder_a0.15_dx0.0125_p0", "moving_cylinder_re1000",
      ["resolution.dx=0.0125", "pressure.body_passes=0"], True),
     ("moving_cylinder_a0.15_dx0.04_p0_cfl0.125", "moving_cylinder_re1000",
-     ["resolution.dx=0.04", "pressure.body_passes=0", "solver.cfl=0.125"], True),
+     R25_P0 + ["solver.cfl=0.125"], True),
     ("moving_cylinder_a0.15_dx0.04_p0_A1", "moving_cylinder_re1000",
-     ["resolution.dx=0.04", "pressure.body_passes=0", "solver.shifting_coefficient=1"], True),
+     R25_P0 + ["solver.shifting_coefficient=1"], True),
     ("moving_cylinder_a0.15_dx0.04_p0_A3", "moving_cylinder_re1000",
-     ["resolution.dx=0.04", "pressure.body_passes=0", "solver.shifting_coefficient=3"], True),
+     R25_P0 + ["solver.shifting_coefficient=3"], True),
     ("moving_cylinder_a0.15_dx0.04_p0_wendland", "moving_cylinder_re1000",
-     ["resolution.dx=0.04", "pressure.body_passes=0", 'solver.kernel="wendland-c2"'], True),
+     R25_P0 + ['solver.kernel="wendland-c2"'], True),
     ("moving_cylinder_a0.15_dx0.04_p0_h1.5", "moving_cylinder_re1000",
-     ["resolution.dx=0.04", "pressure.body_passes=0", "solver.h_over_dx=1.5"], True),
+     R25_P0 + ["solver.h_over_dx=1.5"], True),
     ("moving_cylinder_a0.15_dx0.04_p0_mls4", "moving_cylinder_re1000",
-     ["resolution.dx=0.04", "pressure.body_passes=0", "pressure.mls_radius_over_dx=4"], True),
+     R25_P0 + ["pressure.mls_radius_over_dx=4"], True),
     ("moving_cylinder_a0.15_dx0.04_p0_mls5", "moving_cylinder_re1000",
-     ["resolution.dx=0.04", "pressure.body_passes=0", "pressure.mls_radius_over_dx=5"], True),
+     R25_P0 + ["pressure.mls_radius_over_dx=5"], True),
     ("moving_cylinder_a0.15_dx0.04_p0_element1", "moving_cylinder_re1000",
-     ["resolution.dx=0.04", "pressure.body_passes=0", "pressure.element_size_over_dx=1"], True),
+     R25_P0 + ["pressure.element_size_over_dx=1"], True),
     ("moving_cylinder_a0.15_dx0.04_p0_element3", "moving_cylinder_re1000",
-     ["resolution.dx=0.04", "pressure.body_passes=0", "pressure.element_size_over_dx=3"], True),
+     R25_P0 + ["pressure.element_size_over_dx=3"], True),
     ("moving_cylinder_a0.15_dx0.02_p0_mls4", "moving_cylinder_re1000",
      ["resolution.dx=0.02", "pressure.body_passes=0", "pressure.mls_radius_over_dx=4"], True),
     ("moving_cylinder_a0.15_dx0.0125_p0_mls4", "moving_cylinder_re1000",
      ["resolution.dx=0.0125", "pressure.body_passes=0", "pressure.mls_radius_over_dx=4"], True),
     ("moving_cylinder_a0.075_dx0.04_p0", "moving_cylinder_re1000",
-     ["resolution.dx=0.04", "pressure.body_passes=0", "pressure.density_relaxation=0.075"], True),
+     R25_P0 + ["pressure.density_relaxation=0.075"], True),
     ("moving_cylinder_a0_dx0.04_p0", "moving_cylinder_re1000",
-     ["resolution.dx=0.04", "pressure.body_passes=0", "pressure.density_relaxation=0"], True),
+     R25_P0 + ["pressure.density_relaxation=0"], True),
     # Smoother operators do not lower the scatter.
     ("moving_cylinder_a0.15_h1.5", "moving_cylinder_re1000", ["solver.h_over_dx=1.5"], False),
     ("moving_cylinder_a0.15_mls4", "moving_cylinder_re1000", ["pressure.mls_radius_over_dx=4"], False),

@@ -850,7 +850,7 @@ impl SceneConfig {
                     .to_string(),
             );
         }
-        let support = 2.0 * self.solver.h_over_dx * self.resolution.dx;
+        let support = 2.0 * self.smoothing_length();
         for (axis, on) in [self.domain.periodic_x, self.domain.periodic_y]
             .iter()
             .enumerate()
@@ -1024,15 +1024,18 @@ impl SceneConfig {
     /// [`MAX_SPEED_OVER_U`] U. A shorter step is set by the viscous or the
     /// force limit, `time.dt_max` or an output time.
     pub fn shortest_advective_dt(&self) -> f64 {
-        let h = self.solver.h_over_dx * self.resolution.dx;
-        self.solver.cfl * h / (MAX_SPEED_OVER_U * self.velocity_scale())
+        self.solver.cfl * self.smoothing_length() / (MAX_SPEED_OVER_U * self.velocity_scale())
     }
 
-    /// The explicit viscous term's limit on Δt: `viscous_dt_factor` h²/ν,
-    /// h = `h_over_dx` dx.
+    /// The explicit viscous term's limit on Δt: `viscous_dt_factor` h²/ν.
     pub fn viscous_dt_limit(&self) -> f64 {
-        let h = self.solver.h_over_dx * self.resolution.dx;
+        let h = self.smoothing_length();
         self.solver.viscous_dt_factor * h * h / self.fluid.viscosity()
+    }
+
+    /// The kernel's smoothing length h = `h_over_dx` dx.
+    pub fn smoothing_length(&self) -> f64 {
+        self.solver.h_over_dx * self.resolution.dx
     }
 
     /// Speed of the fastest wall, the velocity the walls impose.

@@ -148,7 +148,7 @@ impl Simulation {
             .validate(&format!("scene {:?}", config.scene))
             .map_err(|e| SimError::Setup(e.to_string()))?;
         let dx = config.resolution.dx;
-        let kernel = AnyKernel::new(config.solver.kernel, config.solver.h_over_dx * dx);
+        let kernel = AnyKernel::new(config.solver.kernel, config.smoothing_length());
         let geometry = Geometry::new(&config, kernel.support());
         let mut bodies = BodySet {
             names: config.bodies.iter().map(|b| b.name.clone()).collect(),
@@ -765,16 +765,13 @@ impl Simulation {
             // is α taken per step shorter than any advective step (a viscous
             // or force limit's): at Re 0.3 the oscillating cylinder's step of
             // 0.0013 threw its fluid to 31 U at step 1.
-            let floor = self.config.shortest_advective_dt();
-            let fixed_alpha = self.config.pressure.density_relaxation_time == 0.0
-                && self.config.pressure.density_relaxation > 0.0;
-            if fixed_alpha && dt.max(free_dt) < floor {
+            let pressure = &self.config.pressure;
+            let whole = dt.max(free_dt);
+            let rate =
+                pressure.density_relaxation_rate(whole.max(self.config.shortest_advective_dt()));
+            if rate < pressure.density_relaxation_rate(whole) {
                 self.density_rate_floored += 1;
             }
-            let rate = self
-                .config
-                .pressure
-                .density_relaxation_rate(dt.max(free_dt).max(floor));
             if rate > 0.0 {
                 s.density.resize(n, 0.0);
                 operators::summation_density(&k, &self.cells, p, &mut s.density);
