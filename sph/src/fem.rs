@@ -1132,15 +1132,19 @@ mod tests {
             let mut solver = PoissonSolver::new(&grid).unwrap();
             let source = nodal_field(&grid, manufactured::laplacian);
             let mut pressure = vec![0.0; grid.node_count()];
-            let repeats = 20;
-            let start = Instant::now();
-            for _ in 0..repeats {
-                solver.solve(&source, &mut pressure).unwrap();
-            }
-            let solve = start.elapsed() / repeats;
+            // The median of 41 solves: this machine's neighbours are noisy.
+            let mut times: Vec<Duration> = (0..41)
+                .map(|_| {
+                    let start = Instant::now();
+                    solver.solve(&source, &mut pressure).unwrap();
+                    start.elapsed()
+                })
+                .collect();
+            times.sort();
+            let solve = times[times.len() / 2];
             let t = solver.setup_timings();
             eprintln!(
-                "{n} × {n} elements, {} unknowns, {} factor entries: assembly {:?}, symbolic {:?}, numeric {:?}, one solve {:?}",
+                "{n} × {n} elements, {} unknowns, {} factor entries: assembly {:?}, symbolic {:?}, numeric {:?}, one solve (median of 41) {:?}",
                 solver.unknown_count(),
                 solver.factor_nonzeros(),
                 t.assembly,
