@@ -333,6 +333,15 @@ pub struct PressureConfig {
     /// in one step).
     #[serde(default)]
     pub density_relaxation_time: f64,
+    /// Where the density-invariant term acts: in the velocity, as part of
+    /// the step's Poisson source ("velocity", Asai et al.), or as a
+    /// displacement of the positions from a Poisson solve of its own
+    /// ("position"), which the next step's divergence does not see. In the
+    /// velocity, the term's pressure is answered by the divergence solve one
+    /// or two steps later and the body force is the small remainder of two
+    /// large, anti-correlated parts (README, Forces on a body).
+    #[serde(default = "default_density_correction")]
+    pub density_correction: DensityCorrection,
     /// Evaluations of the pass near the bodies each step (projection
     /// schemes): the divergence the step's correction left within a few
     /// spacings of a body, projected out again. In the fictitious domain the
@@ -385,6 +394,7 @@ impl Default for PressureConfig {
             wall_flux: false,
             density_relaxation: 0.0,
             density_relaxation_time: 0.0,
+            density_correction: default_density_correction(),
             body_passes: 0,
             body_pass_solver: default_pass_solver(),
             gradient: default_gradient_route(),
@@ -409,6 +419,22 @@ pub enum PassSolver {
 
 fn default_pass_solver() -> PassSolver {
     PassSolver::Sequential
+}
+
+/// Where the density-invariant term acts (`pressure.density_correction`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum DensityCorrection {
+    /// In the velocity: added to the divergence of the step's Poisson source.
+    #[serde(rename = "velocity")]
+    Velocity,
+    /// In the positions: δr = −Δt² ∇q/ρ0 with ∇²q = (ρ0/Δt) α (ρ0 − ρ)/(ρ0 Δt),
+    /// a second solve a step, homogeneous Neumann at the walls.
+    #[serde(rename = "position")]
+    Position,
+}
+
+fn default_density_correction() -> DensityCorrection {
+    DensityCorrection::Velocity
 }
 
 /// Grid → particle route for ∇p.
@@ -907,6 +933,23 @@ impl SceneConfig {
                 ),
             );
         }
+        if self.pressure.density_correction == DensityCorrection::Position {
+            if self.solver.scheme == Scheme::Wcsph {
+                return bad(
+                    "pressure.density_correction",
+                    "\"position\" is a Poisson solve of the projection schemes, not of wcsph"
+                        .to_string(),
+                );
+            }
+            if alpha == 0.0 && tau == 0.0 {
+                return bad(
+                    "pressure.density_correction",
+                    "\"position\" moves the particles by the density-invariant term, which \
+                     is off: set pressure.density_relaxation or density_relaxation_time"
+                        .to_string(),
+                );
+            }
+        }
         if self.initial.body_relaxation > MAX_BODY_RELAXATION {
             return bad(
                 "initial.body_relaxation",
@@ -1283,6 +1326,37 @@ end = 1.0
             e.contains("pressure.body_passes") && e.contains(&most),
             "{e}"
         );
+    }
+
+    #[test]
+    fn density_correction_in_the_positions_needs_a_projection_and_the_term() {
+        let with = |sets: &[&str]| {
+            let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+            SceneConfig::load_scene("moving_cylinder_re1000", &sets)
+        };
+        let position = with(&["pressure.density_correction=\"position\""]).unwrap();
+        assert_eq!(
+            position.pressure.density_correction,
+            DensityCorrection::Position
+        );
+        assert_eq!(
+            with(&[]).unwrap().pressure.density_correction,
+            DensityCorrection::Velocity
+        );
+        for sets in [
+            &[
+                "pressure.density_correction=\"position\"",
+                "solver.scheme=\"wcsph\"",
+            ][..],
+            &[
+                "pressure.density_correction=\"position\"",
+                "pressure.density_relaxation=0",
+            ][..],
+        ] {
+            let err = with(sets).unwrap_err().to_string();
+            assert!(err.contains("pressure.density_correction"), "{err}");
+        }
+        assert!(with(&["pressure.density_correction=\"positions\""]).is_err());
     }
 
     #[test]

@@ -384,6 +384,23 @@ impl PoissonProjection for FemPressure {
         Ok(())
     }
 
+    fn solve_displacement(
+        &mut self,
+        input: &ProjectionInput,
+        source: &[f64],
+        dt: f64,
+        grad_q: &mut [[f64; 2]],
+        q: &mut [f64],
+        timing: &mut PhaseTimes,
+    ) -> Result<(), String> {
+        // No wall flux: a density error is spread by moving particles within
+        // the box, not through its walls. Its net source is not the step's.
+        let wall_flux = self.wall_flux.take();
+        let solved = self.solve_in(input, source, dt, None, grad_q, q, timing);
+        self.wall_flux = wall_flux;
+        solved.map(|_| ())
+    }
+
     fn add_passes(&mut self, weights: &[f64]) {
         for (pass, w) in self.passes.iter().zip(weights) {
             for (total, v) in self.step_p.iter_mut().zip(pass) {

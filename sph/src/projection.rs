@@ -104,6 +104,23 @@ pub trait PoissonProjection: Send + Sync {
     /// forgets the passes.
     fn add_passes(&mut self, _weights: &[f64]) {}
 
+    /// ∇q at the fluid particles for a source `source` (a divergence, as in
+    /// `solve`), with homogeneous Neumann walls: the density-invariant
+    /// term as a displacement of the positions
+    /// (`pressure.density_correction = "position"`). The step's pressure
+    /// field (`pressure_at`, the body force) is left as `solve` made it.
+    fn solve_displacement(
+        &mut self,
+        input: &ProjectionInput,
+        source: &[f64],
+        dt: f64,
+        grad_q: &mut [[f64; 2]],
+        q: &mut [f64],
+        timing: &mut PhaseTimes,
+    ) -> Result<(), String> {
+        self.solve(input, source, dt, grad_q, q, timing)
+    }
+
     /// The step's pressure field at `x` (its solve and passes), where the
     /// solver has a field between the particles: the FEM grid does, the SPH
     /// Poisson matrix does not (None).

@@ -20,7 +20,8 @@ use crate::timing::{PhaseTimes, lap};
 use crate::wcsph::{self, Tait};
 use crate::with_kernel;
 use protocol::config::{
-    DensityMethod, InitialFlow, MAX_SPEED_OVER_U, PassSolver, SceneConfig, Scheme, WallVelocity,
+    DensityCorrection, DensityMethod, InitialFlow, MAX_SPEED_OVER_U, PassSolver, SceneConfig,
+    Scheme, WallVelocity,
 };
 use protocol::state::BodyState;
 use rayon::prelude::*;
@@ -115,6 +116,10 @@ struct Scratch {
     density: Vec<f64>,
     /// α (ρ0 − ρ)/(ρ0 Δt) of the density-invariant term, the divergence a step aims at.
     density_source: Vec<f64>,
+    /// `pressure.density_correction = "position"`: the term's displacement
+    /// of the fluid particles, and its potential q.
+    density_shift: Vec<[f64; 2]>,
+    density_q: Vec<f64>,
     p_over_rho2: Vec<f64>,
     /// The passes near the bodies: the velocity of an evaluation and its divergence.
     pass_u: Vec<[f64; 2]>,
@@ -786,8 +791,10 @@ impl Simulation {
                     rate,
                     &mut s.density_source,
                 );
-                for (d, source) in s.div.iter_mut().zip(&s.density_source) {
-                    *d += source;
+                if pressure.density_correction == DensityCorrection::Velocity {
+                    for (d, source) in s.div.iter_mut().zip(&s.density_source) {
+                        *d += source;
+                    }
                 }
             } else {
                 s.density_source.clear();
@@ -847,6 +854,48 @@ impl Simulation {
         clock = Instant::now();
         self.compute_body_forces();
         lap(&mut clock, &mut self.timing.body_forces);
+        // 6c. The density term as a displacement (`pressure.density_correction
+        // = "position"`): δr = −Δt² ∇q/ρ0, its own solve, after the force, so
+        // that neither the velocity nor the body's force carry it.
+        let displace = self.config.pressure.density_correction == DensityCorrection::Position
+            && !self.scratch.density_source.is_empty();
+        if displace {
+            let Integrator::Projection(solver) = &mut self.integrator else {
+                unreachable!("projection_step runs only for projection schemes")
+            };
+            let s = &mut self.scratch;
+            s.density_shift.resize(n, [0.0; 2]);
+            s.density_q.resize(n, 0.0);
+            let input = projection::ProjectionInput {
+                kernel,
+                cells: &self.cells,
+                particles: &self.particles,
+                renorm: &self.renorm,
+                u_star: &s.u_star,
+                rho0,
+            };
+            solver
+                .solve_displacement(
+                    &input,
+                    &s.density_source,
+                    dt,
+                    &mut s.density_shift,
+                    &mut s.density_q,
+                    &mut self.timing,
+                )
+                .map_err(|what| SimError::Pressure {
+                    time: self.time,
+                    what,
+                })?;
+            // The solve's phases are in its own timers.
+            clock = Instant::now();
+            let scale = -dt * dt / rho0;
+            s.density_shift.par_iter_mut().for_each(|g| {
+                g[0] *= scale;
+                g[1] *= scale;
+            });
+            lap(&mut clock, &mut self.timing.integration);
+        }
         // 7. Optional Fickian shifting (Lind et al. 2012), evaluated at rⁿ.
         if shifting {
             let s = &mut self.scratch;
@@ -882,6 +931,10 @@ impl Simulation {
                 if shifting {
                     x[0] += s.shift[i][0];
                     x[1] += s.shift[i][1];
+                }
+                if displace {
+                    x[0] += s.density_shift[i][0];
+                    x[1] += s.density_shift[i][1];
                 }
             });
         }
@@ -936,7 +989,11 @@ impl Simulation {
             near,
             &mut s.pass_div,
         );
-        let target = &s.density_source;
+        // In the positions, the density term has no part in the velocity.
+        let target: &[f64] = match self.config.pressure.density_correction {
+            DensityCorrection::Velocity => &s.density_source,
+            DensityCorrection::Position => &[],
+        };
         s.pass_div.par_iter_mut().enumerate().for_each(|(i, d)| {
             if let Some(source) = target.get(i).filter(|_| near(i)) {
                 *d += source;
