@@ -32,6 +32,8 @@ NO_TAU = ["pressure.density_relaxation_time=0"]
 ALPHA = NO_TAU + ["pressure.density_relaxation=0.3"]
 # cylinder_start at D/20, its default before it moved to D/50.
 D20 = ["resolution.dx=0.05"]
+# The density term as a displacement of the positions, α = 1.
+POSITION_A1 = ['pressure.density_correction="position"', "pressure.density_relaxation=1.0"]
 # moving_cylinder_re1000 at R/25 without the body passes.
 R25_P0 = ["resolution.dx=0.04", "pressure.body_passes=0"]
 # moving_cylinder_re1000 with the α = 0.3 it had before its default became 0.15.
@@ -235,6 +237,17 @@ CASES = [
     ("fish_fem_p4", "fish_single", ["pressure.body_passes=4"], False),
     ("fish_fem_p8", "fish_single", [], False),
     ("fish_fem_a0.15", "fish_single", ["pressure.density_relaxation=0.15"], False),
+    # The density term in the positions (pressure.density_correction).
+    ("position_moving_a1_p0", "moving_cylinder_re1000", POSITION_A1 + ["pressure.body_passes=0"], False),
+    ("position_moving_a1_dx0.04_p0", "moving_cylinder_re1000", POSITION_A1 + R25_P0, True),
+    ("position_moving_a0.6_dx0.04_p0", "moving_cylinder_re1000",
+     ['pressure.density_correction="position"', "pressure.density_relaxation=0.6"] + R25_P0, True),
+    ("position_moving_a1_dx0.02_p0", "moving_cylinder_re1000",
+     POSITION_A1 + ["resolution.dx=0.02", "pressure.body_passes=0"], True),
+    ("position_osc_a1_p0", "cylinder_oscillating", POSITION_A1 + ["pressure.body_passes=0"], False),
+    ("position_osc_a1", "cylinder_oscillating", POSITION_A1, False),
+    ("position_start_D20_a1", "cylinder_start", POSITION_A1 + NO_TAU + D20, True),
+    ("position_start_D20_a1_p0", "cylinder_start", POSITION_A1 + NO_TAU + D20 + ["pressure.body_passes=0"], True),
 ]
 
 
