@@ -244,6 +244,8 @@ CASES = [
      ['pressure.density_correction="position"', "pressure.density_relaxation=0.6"] + R25_P0, True),
     ("position_moving_a1_dx0.02_p0", "moving_cylinder_re1000",
      POSITION_A1 + ["resolution.dx=0.02", "pressure.body_passes=0"], True),
+    ("position_moving_a1_dx0.0125_p0", "moving_cylinder_re1000",
+     POSITION_A1 + ["resolution.dx=0.0125", "pressure.body_passes=0"], True),
     ("position_osc_a1_p0", "cylinder_oscillating", POSITION_A1 + ["pressure.body_passes=0"], False),
     ("position_osc_a1", "cylinder_oscillating", POSITION_A1, False),
     ("position_start_D20_a1", "cylinder_start", POSITION_A1 + NO_TAU + D20, True),
