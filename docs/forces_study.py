@@ -32,8 +32,9 @@ NO_TAU = ["pressure.density_relaxation_time=0"]
 ALPHA = NO_TAU + ["pressure.density_relaxation=0.3"]
 # cylinder_start at D/20, its default before it moved to D/50.
 D20 = ["resolution.dx=0.05"]
-# The density term as a displacement of the positions, α = 1.
-POSITION_A1 = ['pressure.density_correction="position"', "pressure.density_relaxation=1.0"]
+# The density term as a displacement of the positions (α = 1).
+POSITION = ['pressure.density_correction="position"']
+POSITION_A1 = POSITION + ["pressure.density_relaxation=1.0"]
 # moving_cylinder_re1000 at R/25 without the body passes.
 R25_P0 = ["resolution.dx=0.04", "pressure.body_passes=0"]
 # moving_cylinder_re1000 with the α = 0.3 it had before its default became 0.15.
@@ -241,7 +242,7 @@ CASES = [
     ("position_moving_a1_p0", "moving_cylinder_re1000", POSITION_A1 + ["pressure.body_passes=0"], False),
     ("position_moving_a1_dx0.04_p0", "moving_cylinder_re1000", POSITION_A1 + R25_P0, True),
     ("position_moving_a0.6_dx0.04_p0", "moving_cylinder_re1000",
-     ['pressure.density_correction="position"', "pressure.density_relaxation=0.6"] + R25_P0, True),
+     POSITION + ["pressure.density_relaxation=0.6"] + R25_P0, True),
     ("position_moving_a1_dx0.02_p0", "moving_cylinder_re1000",
      POSITION_A1 + ["resolution.dx=0.02", "pressure.body_passes=0"], True),
     ("position_moving_a1_dx0.0125_p0", "moving_cylinder_re1000",

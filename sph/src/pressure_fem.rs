@@ -283,7 +283,9 @@ impl NodeSources<'_> {
 impl FemPressure {
     /// One solve: p2g at the nodes in `region` (every node when None), the
     /// Poisson solve, ∇p and p at the particles; returns the solve's net
-    /// source as a divergence (`PressureStats::net_source_rms`).
+    /// source as a divergence (`PressureStats::net_source_rms`). The wall
+    /// flux of `pressure.wall_flux` is imposed when `with_wall_flux`, else
+    /// the walls are homogeneous Neumann.
     #[allow(clippy::too_many_arguments)]
     fn solve_in(
         &mut self,
@@ -291,6 +293,7 @@ impl FemPressure {
         div: &[f64],
         dt: f64,
         region: Option<&[[[f64; 2]; 2]]>,
+        with_wall_flux: bool,
         grad_p: &mut [[f64; 2]],
         p: &mut [f64],
         timing: &mut PhaseTimes,
@@ -304,11 +307,11 @@ impl FemPressure {
         for (s, d) in self.node_source.iter_mut().zip(&self.node_div) {
             *s = scale * d;
         }
-        self.wall_flux_load(input, dt);
-        let load = self
-            .wall_flux
-            .is_some()
-            .then_some(self.boundary_load.as_slice());
+        let with_wall_flux = with_wall_flux && self.wall_flux.is_some();
+        if with_wall_flux {
+            self.wall_flux_load(input, dt);
+        }
+        let load = with_wall_flux.then_some(self.boundary_load.as_slice());
         let report = self
             .solver
             .solve_with_load(&self.node_source, load, &mut self.node_p)
@@ -358,7 +361,7 @@ impl PoissonProjection for FemPressure {
         p: &mut [f64],
         timing: &mut PhaseTimes,
     ) -> Result<(), String> {
-        let net_source = self.solve_in(input, div, dt, None, grad_p, p, timing)?;
+        let net_source = self.solve_in(input, div, dt, None, true, grad_p, p, timing)?;
         if let Some(last) = self.step_net_source.replace(net_source) {
             self.net_source.add(last);
         }
@@ -378,7 +381,7 @@ impl PoissonProjection for FemPressure {
         p: &mut [f64],
         timing: &mut PhaseTimes,
     ) -> Result<(), String> {
-        let net_source = self.solve_in(input, div, dt, Some(region), grad_p, p, timing)?;
+        let net_source = self.solve_in(input, div, dt, Some(region), true, grad_p, p, timing)?;
         self.passes.push(self.node_p.clone());
         self.pass_net_sources.push(net_source);
         Ok(())
@@ -395,10 +398,8 @@ impl PoissonProjection for FemPressure {
     ) -> Result<(), String> {
         // No wall flux: a density error is spread by moving particles within
         // the box, not through its walls. Its net source is not the step's.
-        let wall_flux = self.wall_flux.take();
-        let solved = self.solve_in(input, source, dt, None, grad_q, q, timing);
-        self.wall_flux = wall_flux;
-        solved.map(|_| ())
+        self.solve_in(input, source, dt, None, false, grad_q, q, timing)
+            .map(|_| ())
     }
 
     fn add_passes(&mut self, weights: &[f64]) {
